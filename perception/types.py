@@ -1,0 +1,61 @@
+"""Data produced by perception. Pixels (u, v) = (column, row) of the camera image."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Grasp2D:
+    """A parallel-jaw grasp in the image: centre (u, v) px, angle rad (image plane,
+    from the +u axis towards +v, in (-pi/2, pi/2]), width = jaw opening px, quality in [0, 1]."""
+
+    center: tuple[float, float]
+    angle: float
+    width: float
+    quality: float
+
+
+@dataclass(frozen=True)
+class GraspMaps:
+    """Per-pixel network output mapped back to camera pixels.
+
+    quality, angle (rad), width (px) are HxW float32 arrays over the camera image
+    (zero quality outside the network's crop).
+    """
+
+    quality: np.ndarray
+    angle: np.ndarray
+    width: np.ndarray
+
+
+@dataclass(frozen=True)
+class TargetMask:
+    """The selected object's binary mask (HxW bool over the camera image) and its score in [0, 1]."""
+
+    mask: np.ndarray
+    score: float
+    prompt: str  # "point" or "box"
+
+
+@dataclass(frozen=True)
+class GraspPose:
+    """A top-down grasp in the robot base frame.
+
+    T_base_grasp: 4x4 pose of the tool centre point at the grasp: z axis of the
+    pose is the approach direction (pointing down), x axis the closing direction
+    of the fingers; position in metres. opening: jaw opening before closing, m.
+    """
+
+    T_base_grasp: np.ndarray
+    opening: float
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.T_base_grasp[:3, 3]
+
+    @property
+    def yaw(self) -> float:
+        """Angle of the closing axis about the base z axis, rad."""
+        return float(np.arctan2(self.T_base_grasp[1, 0], self.T_base_grasp[0, 0]))
