@@ -1,0 +1,436 @@
+"""Category detector: a small YOLOv8-style single-stage detector in plain torch.
+
+The seed paper finds objects of known categories with a (pruned) YOLOv8 and
+uses the highest-confidence box of the requested category as the segmentation
+prompt. No YOLOv8 weights can be had here, so this module defines its own
+network, trained on rendered scenes (``perception.detector_training``):
+
+- backbone: strided 3x3 conv stages with C2f-style blocks and an SPPF block;
+- neck: a PAN (top-down then bottom-up fusion) giving features at strides 8, 16, 32;
+- head: anchor-free and decoupled, per stride one classification branch
+  (per-class logits) and one box branch (distances left, top, right, bottom
+  from the cell centre, in input pixels).
+
+C2f blocks use two 1x1 convs instead of one conv + ``chunk`` so that
+torch-pruning's dependency graph can prune them (``perception.pruning``).
+
+Inference: letterbox the RGB image into the network's input size (scaled,
+padded at the right/bottom), decode every cell, keep scores above a threshold,
+class-wise non-maximum suppression, map boxes back to camera pixels.
+"""
+from __future__ import annotations
+
+import json
+import math
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from hardware.types import RGBDFrame
+from perception.errors import PerceptionError
+
+# The paper's ten object categories (same order as hardware.sim.CATEGORIES; the
+# detector's class index is the position in this tuple).
+CATEGORIES = ("horse", "crocodile", "turtle", "dinosaur", "banana", "mango", "lemon", "tape", "bottle", "box")
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "detector.pt"
+WEIGHTS_FORMAT = "grasp-executive-detector/1"
+STRIDES = (8, 16, 32)
+PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One detected object: box (u0, v0, u1, v1) in camera pixels, category name, confidence in [0, 1]."""
+
+    box: tuple[float, float, float, float]
+    category: str
+    confidence: float
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    """Widths of the unpruned network; pruning changes the conv shapes, which are read back from the weights."""
+
+    widths: tuple[int, int, int, int, int] = (16, 32, 64, 96, 128)  # stem, stride 4, 8, 16, 32
+    head_width: int = 32
+    input_size: tuple[int, int] = (320, 256)  # (width, height), multiples of 32
+    num_classes: int = len(CATEGORIES)
+
+
+# ---------------------------------------------------------------- network
+
+
+class Conv(nn.Module):
+    """Conv2d + BatchNorm + SiLU."""
+
+    def __init__(self, c_in: int, c_out: int, k: int = 3, s: int = 1):
+        super().__init__()
+        self.conv = nn.Conv2d(c_in, c_out, k, s, k // 2, bias=False)
+        self.bn = nn.BatchNorm2d(c_out)
+        self.act = nn.SiLU(inplace=True)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.act(self.bn(self.conv(x)))
+
+
+class Bottleneck(nn.Module):
+    """Two 3x3 convs with a residual connection."""
+
+    def __init__(self, c: int):
+        super().__init__()
+        self.cv1 = Conv(c, c, 3)
+        self.cv2 = Conv(c, c, 3)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.cv2(self.cv1(x))
+
+
+class C2f(nn.Module):
+    """CSP block of YOLOv8: a pass-through half, a chain of bottlenecks on the other, every stage concatenated."""
+
+    def __init__(self, c_in: int, c_out: int, n: int = 1):
+        super().__init__()
+        hidden = c_out // 2
+        self.cv0 = Conv(c_in, hidden, 1)
+        self.cv1 = Conv(c_in, hidden, 1)
+        self.blocks = nn.ModuleList(Bottleneck(hidden) for _ in range(n))
+        self.cv2 = Conv(hidden * (2 + n), c_out, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        parts = [self.cv0(x), self.cv1(x)]
+        for block in self.blocks:
+            parts.append(block(parts[-1]))
+        return self.cv2(torch.cat(parts, 1))
+
+
+class SPPF(nn.Module):
+    """Spatial pyramid pooling (fast): three chained 5x5 max-pools, concatenated."""
+
+    def __init__(self, c_in: int, c_out: int):
+        super().__init__()
+        hidden = c_in // 2
+        self.cv1 = Conv(c_in, hidden, 1)
+        self.pool = nn.MaxPool2d(5, 1, 2)
+        self.cv2 = Conv(hidden * 4, c_out, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        y0 = self.cv1(x)
+        y1 = self.pool(y0)
+        y2 = self.pool(y1)
+        return self.cv2(torch.cat((y0, y1, y2, self.pool(y2)), 1))
+
+
+class HeadLevel(nn.Module):
+    """Decoupled head of one stride: box distances (4 channels) and class logits."""
+
+    def __init__(self, c_in: int, width: int, num_classes: int):
+        super().__init__()
+        self.box = nn.Sequential(Conv(c_in, width, 3), Conv(width, width, 3), nn.Conv2d(width, 4, 1))
+        self.cls = nn.Sequential(Conv(c_in, width, 3), Conv(width, width, 3), nn.Conv2d(width, num_classes, 1))
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.box(x), self.cls(x)
+
+
+class DetectorNet(nn.Module):
+    """Backbone + PAN neck + decoupled anchor-free head.
+
+    ``forward`` returns, per stride, (box_raw B x 4 x H x W, cls_logits B x C x H x W);
+    ``flatten_outputs`` turns them into per-cell predictions.
+    """
+
+    def __init__(self, config: DetectorConfig = DetectorConfig()):
+        super().__init__()
+        c0, c1, c2, c3, c4 = config.widths
+        self.stem = Conv(3, c0, 3, 2)
+        self.stage1 = nn.Sequential(Conv(c0, c1, 3, 2), C2f(c1, c1))
+        self.stage2 = nn.Sequential(Conv(c1, c2, 3, 2), C2f(c2, c2))
+        self.stage3 = nn.Sequential(Conv(c2, c3, 3, 2), C2f(c3, c3))
+        self.stage4 = nn.Sequential(Conv(c3, c4, 3, 2), C2f(c4, c4), SPPF(c4, c4))
+        self.up = nn.Upsample(scale_factor=2.0, mode="nearest")
+        self.top_down4 = C2f(c4 + c3, c3)
+        self.top_down3 = C2f(c3 + c2, c2)
+        self.down3 = Conv(c2, c2, 3, 2)
+        self.bottom_up4 = C2f(c2 + c3, c3)
+        self.down4 = Conv(c3, c3, 3, 2)
+        self.bottom_up5 = C2f(c3 + c4, c4)
+        self.head = nn.ModuleList(HeadLevel(c, config.head_width, config.num_classes) for c in (c2, c3, c4))
+        self._init_head_biases()
+
+    def _init_head_biases(self) -> None:
+        # Start with ~1% class probability (so the background does not swamp the
+        # loss) and boxes of ~3 strides per side (so early assignments have overlap).
+        for level in self.head:
+            nn.init.constant_(level.cls[-1].bias, -math.log((1 - 0.01) / 0.01))
+            nn.init.constant_(level.box[-1].bias, math.log(math.expm1(3.0)))
+
+    def forward(self, x: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        p3 = self.stage2(self.stage1(self.stem(x)))
+        p4 = self.stage3(p3)
+        p5 = self.stage4(p4)
+        n4 = self.top_down4(torch.cat((self.up(p5), p4), 1))
+        o3 = self.top_down3(torch.cat((self.up(n4), p3), 1))
+        o4 = self.bottom_up4(torch.cat((self.down3(o3), n4), 1))
+        o5 = self.bottom_up5(torch.cat((self.down4(o4), p5), 1))
+        return [level(f) for level, f in zip(self.head, (o3, o4, o5))]
+
+
+def anchor_points(shapes: list[tuple[int, int]], strides=STRIDES) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cell centres (A, 2) in input pixels (x, y) and the stride of each (A,), for feature maps of (H, W) shapes."""
+    points, stride_of = [], []
+    for (h, w), s in zip(shapes, strides):
+        ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+        points.append(torch.stack(((xs.reshape(-1) + 0.5) * s, (ys.reshape(-1) + 0.5) * s), 1))
+        stride_of.append(torch.full((h * w,), float(s)))
+    return torch.cat(points), torch.cat(stride_of)
+
+
+def flatten_outputs(outputs: list[tuple[torch.Tensor, torch.Tensor]]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per-cell predictions from the raw network outputs.
+
+    Returns boxes (B, A, 4) as (x0, y0, x1, y1) in input pixels, class logits (B, A, C),
+    and the anchor points (A, 2).
+    """
+    shapes = [tuple(box.shape[2:]) for box, _ in outputs]
+    points, stride_of = anchor_points(shapes)
+    box_raw = torch.cat([box.flatten(2) for box, _ in outputs], 2).transpose(1, 2)
+    logits = torch.cat([cls.flatten(2) for _, cls in outputs], 2).transpose(1, 2)
+    distances = nn.functional.softplus(box_raw) * stride_of[None, :, None]
+    boxes = torch.cat((points[None] - distances[..., :2], points[None] + distances[..., 2:]), 2)
+    return boxes, logits, points
+
+
+# ---------------------------------------------------------------- decoding and NMS
+
+
+def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Pairwise IoU of boxes (N, 4) and (M, 4) given as (x0, y0, x1, y1) -> (N, M)."""
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    lt = np.maximum(a[:, None, :2], b[None, :, :2])
+    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
+    inter = np.prod(np.clip(rb - lt, 0.0, None), axis=2)
+    area_a = np.prod(np.clip(a[:, 2:] - a[:, :2], 0.0, None), axis=1)
+    area_b = np.prod(np.clip(b[:, 2:] - b[:, :2], 0.0, None), axis=1)
+    union = area_a[:, None] + area_b[None, :] - inter
+    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+
+
+def nms(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float) -> np.ndarray:
+    """Greedy non-maximum suppression: indices of the kept boxes, highest score first."""
+    order = np.argsort(-np.asarray(scores), kind="stable")
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    keep = []
+    while order.size:
+        best = order[0]
+        keep.append(best)
+        if order.size == 1:
+            break
+        overlap = box_iou(boxes[best : best + 1], boxes[order[1:]])[0]
+        order = order[1:][overlap <= iou_threshold]
+    return np.asarray(keep, dtype=np.int64)
+
+
+def decode(
+    boxes: np.ndarray,
+    class_scores: np.ndarray,
+    conf_threshold: float,
+    iou_threshold: float,
+    max_detections: int = 100,
+    max_candidates: int = 1000,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per-cell predictions of one image -> final (boxes (N, 4), scores (N,), class ids (N,)).
+
+    boxes (A, 4) and class probabilities (A, C). Each cell votes for its best
+    class only (as YOLOv8 does at deployment); NMS is done per class, so that
+    touching objects of different categories both survive.
+    """
+    class_ids = np.argmax(class_scores, axis=1)
+    scores = class_scores[np.arange(len(class_ids)), class_ids]
+    candidates = np.nonzero(scores > conf_threshold)[0]
+    candidates = candidates[np.argsort(-scores[candidates], kind="stable")[:max_candidates]]
+    kept = []
+    for c in np.unique(class_ids[candidates]):
+        members = candidates[class_ids[candidates] == c]
+        kept.extend(members[nms(boxes[members], scores[members], iou_threshold)])
+    kept = np.asarray(kept, dtype=np.int64)
+    kept = kept[np.argsort(-scores[kept], kind="stable")[:max_detections]]
+    return boxes[kept].reshape(-1, 4), scores[kept], class_ids[kept]
+
+
+# ---------------------------------------------------------------- pre-processing
+
+
+def letterbox(rgb: np.ndarray, input_size: tuple[int, int]) -> tuple[np.ndarray, float]:
+    """Scale an HxWx3 image to fit (width, height) keeping its aspect, pad right/bottom; returns (image, scale)."""
+    in_w, in_h = input_size
+    h, w = rgb.shape[:2]
+    scale = min(in_w / w, in_h / h)
+    new_w, new_h = max(1, round(w * scale)), max(1, round(h * scale))
+    interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+    resized = cv2.resize(rgb, (new_w, new_h), interpolation=interpolation)
+    out = np.full((in_h, in_w, 3), PAD_VALUE, dtype=np.uint8)
+    out[:new_h, :new_w] = resized
+    return out, scale
+
+
+def to_tensor(images: np.ndarray) -> torch.Tensor:
+    """uint8 (B, H, W, 3) RGB -> float (B, 3, H, W) in [0, 1]."""
+    return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+# ---------------------------------------------------------------- weights
+
+
+def conform_to_state_dict(model: nn.Module, state_dict: dict[str, torch.Tensor]) -> None:
+    """Reshape the convs and batch norms of ``model`` to the shapes stored in ``state_dict``.
+
+    A pruned network has the same modules as the unpruned one with fewer channels;
+    the channel counts are read from the weights instead of being stored separately.
+    """
+    for name, module in list(model.named_modules()):
+        if isinstance(module, nn.Conv2d) and f"{name}.weight" in state_dict:
+            out_c, in_c = state_dict[f"{name}.weight"].shape[:2]
+            replacement = nn.Conv2d(
+                in_c * module.groups, out_c, module.kernel_size, module.stride, module.padding,
+                groups=module.groups, bias=module.bias is not None,
+            )
+        elif isinstance(module, nn.BatchNorm2d) and f"{name}.weight" in state_dict:
+            replacement = nn.BatchNorm2d(state_dict[f"{name}.weight"].shape[0], eps=module.eps, momentum=module.momentum)
+        else:
+            continue
+        parent_name, _, child = name.rpartition(".")
+        parent = model.get_submodule(parent_name) if parent_name else model
+        setattr(parent, child, replacement)
+
+
+def save_weights(model: DetectorNet, path: Path, metadata: dict) -> None:
+    """Write ``path`` (state dict + the fields needed to rebuild) and ``path.with_suffix('.json')`` (metadata)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    metadata = dict(metadata)
+    metadata["format"] = WEIGHTS_FORMAT
+    metadata["parameters"] = int(sum(p.numel() for p in model.parameters()))
+    state = {"format": WEIGHTS_FORMAT, "classes": list(metadata["classes"]), "state_dict": model.state_dict()}
+    torch.save(state, path)
+    path.with_suffix(".json").write_text(json.dumps(metadata, indent=2) + "\n")
+
+
+def load_network(path: Path) -> tuple[DetectorNet, dict]:
+    """Rebuild the network of a weights file (unpruned or pruned) and read its metadata."""
+    path = Path(path)
+    meta_path = path.with_suffix(".json")
+    if not path.is_file():
+        raise PerceptionError("missing_weights", f"detector weights {path} not found; train them with `executive train-detector` or pass an existing file")
+    if not meta_path.is_file():
+        raise PerceptionError("missing_weights", f"detector metadata {meta_path} not found next to {path.name}; it is written together with the weights")
+    try:
+        metadata = json.loads(meta_path.read_text())
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+        raise PerceptionError("bad_weights", f"detector weights {path} could not be read ({type(exc).__name__}); re-create the file") from exc
+    if not isinstance(state, dict) or state.get("format") != WEIGHTS_FORMAT or metadata.get("format") != WEIGHTS_FORMAT:
+        raise PerceptionError("bad_weights", f"{path} is not a {WEIGHTS_FORMAT} detector file; re-create it with `executive train-detector`")
+    if list(state["classes"]) != list(metadata.get("classes", [])):
+        raise PerceptionError("bad_weights", f"{path} and {meta_path.name} list different classes; they do not belong together")
+    arch = metadata.get("architecture", {})
+    config = DetectorConfig(
+        widths=tuple(arch.get("widths", DetectorConfig.widths)),
+        head_width=int(arch.get("head_width", DetectorConfig.head_width)),
+        input_size=tuple(metadata.get("input_size", DetectorConfig.input_size)),
+        num_classes=len(state["classes"]),
+    )
+    model = DetectorNet(config)
+    conform_to_state_dict(model, state["state_dict"])
+    try:
+        model.load_state_dict(state["state_dict"])
+    except RuntimeError as exc:
+        raise PerceptionError("bad_weights", f"detector weights {path} do not match the detector network ({str(exc).splitlines()[0]})") from exc
+    model.eval()
+    return model, metadata
+
+
+# ---------------------------------------------------------------- the detector
+
+
+class Detector:
+    """A trained category detector: ``detect(frame)`` -> detections in camera pixels."""
+
+    def __init__(
+        self,
+        model: DetectorNet,
+        classes: tuple[str, ...],
+        input_size: tuple[int, int],
+        conf_threshold: float = 0.25,
+        iou_threshold: float = 0.5,
+        metadata: dict | None = None,
+    ):
+        self.model = model.eval()
+        self.classes = tuple(classes)
+        self.input_size = (int(input_size[0]), int(input_size[1]))
+        self.conf_threshold = float(conf_threshold)
+        self.iou_threshold = float(iou_threshold)
+        self.metadata = metadata or {}
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "Detector":
+        """Load weights (None: the shipped pruned detector perception/weights/detector.pt) and their .json metadata."""
+        path = Path(path) if path is not None else DEFAULT_WEIGHTS
+        model, metadata = load_network(path)
+        unknown = [c for c in metadata["classes"] if c not in CATEGORIES]
+        if unknown:
+            raise PerceptionError("bad_weights", f"{path.with_suffix('.json')} names classes {unknown} that are not detector categories")
+        return cls(
+            model,
+            tuple(metadata["classes"]),
+            tuple(metadata["input_size"]),
+            conf_threshold=metadata.get("conf_threshold", 0.25),
+            iou_threshold=metadata.get("iou_threshold", 0.5),
+            metadata=metadata,
+        )
+
+    @torch.no_grad()
+    def predict_images(self, images: list[np.ndarray], conf_threshold: float | None = None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """Run on RGB uint8 images (any size); per image (boxes (N, 4) in that image's pixels, scores, class ids)."""
+        threshold = self.conf_threshold if conf_threshold is None else conf_threshold
+        boxed = [letterbox(img, self.input_size) for img in images]
+        boxes, logits, _ = flatten_outputs(self.model(to_tensor(np.stack([b for b, _ in boxed]))))
+        probabilities = torch.sigmoid(logits).numpy()
+        results = []
+        for (_, scale), img, img_boxes, img_probs in zip(boxed, images, boxes.numpy(), probabilities):
+            kept_boxes, scores, class_ids = decode(img_boxes, img_probs, threshold, self.iou_threshold)
+            h, w = img.shape[:2]
+            kept_boxes = kept_boxes / scale
+            kept_boxes[:, [0, 2]] = np.clip(kept_boxes[:, [0, 2]], 0, w)
+            kept_boxes[:, [1, 3]] = np.clip(kept_boxes[:, [1, 3]], 0, h)
+            results.append((kept_boxes, scores, class_ids))
+        return results
+
+    def detect(self, frame: RGBDFrame) -> list[Detection]:
+        """Objects of the known categories in the frame's RGB image, highest confidence first."""
+        rgb = np.asarray(frame.rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise PerceptionError("bad_frame", f"detector input must be an HxWx3 uint8 RGB image, got {rgb.dtype} array of shape {rgb.shape}")
+        boxes, scores, class_ids = self.predict_images([rgb])[0]
+        return [
+            Detection(tuple(float(x) for x in box), self.classes[int(c)], float(s))
+            for box, s, c in zip(boxes, scores, class_ids)
+        ]
+
+
+def find_category(detections: list[Detection], category: str) -> Detection:
+    """The highest-confidence detection of ``category`` (the paper's box prompt for category mode)."""
+    name = category.strip().lower()
+    if name not in CATEGORIES:
+        raise PerceptionError("unknown_category", f"unknown category {category!r}; known categories: {', '.join(CATEGORIES)}")
+    matches = [d for d in detections if d.category == name]
+    if not matches:
+        seen = sorted({d.category for d in detections})
+        raise PerceptionError("target_not_found", f"no {name} detected in the image (detected: {', '.join(seen) if seen else 'nothing'})")
+    return max(matches, key=lambda d: d.confidence)
