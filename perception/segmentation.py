@@ -1,0 +1,481 @@
+"""Promptable segmentation of one object in an RGB-D frame, without learned weights.
+
+A click becomes a ``PointPrompt(u, v)``, a detector box a ``BoxPrompt(u0, v0, u1, v1)``;
+``segment(frame, prompt)`` returns the ``TargetMask`` of that one object.
+
+The method works on geometry and colour (it stands in for the seed paper's MobileSAMv2,
+whose weights cannot be had here):
+
+1. Height of every pixel above the support plane: the table z = 0 of the robot base
+   frame seen through ``frame.T_base_camera``; when that plane does not carry the scene
+   (an image without a known camera pose, e.g. Cornell), a RANSAC plane fit on the depth.
+2. Foreground = higher than the depth noise above the plane.
+3. A pixel graph over the foreground whose links join neighbours that are depth-continuous
+   and colour-similar; touching objects of different colour or height, and an object stacked
+   on another (a depth step), fall into different components.
+4. Point prompt: the component of the clicked pixel. Box prompt: the component whose extent
+   matches the box best. Object side walls, steep in the image and therefore cut from the top
+   by the depth-continuity test, are taken back when they lie under the object's footprint
+   on the plane and not above its highest point.
+5. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
+   resolution, and the score rates how much of the mask boundary lies on real edges
+   and how compact the mask is.
+
+The work is done at a reduced resolution (``SegmentationParams.scale``) to stay within a
+few milliseconds on a small CPU.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hardware.types import RGBDFrame
+from perception.errors import PerceptionError
+from perception.types import TargetMask
+
+
+@dataclass(frozen=True)
+class PointPrompt:
+    """A click on the camera image at pixel (u, v) = (column, row)."""
+
+    u: float
+    v: float
+
+
+@dataclass(frozen=True)
+class BoxPrompt:
+    """A box on the camera image, corners (u0, v0) top-left and (u1, v1) bottom-right, in pixels."""
+
+    u0: float
+    v0: float
+    u1: float
+    v1: float
+
+
+@dataclass(frozen=True)
+class SegmentationParams:
+    """Tuning of the depth-and-colour segmenter. Lengths in metres, pixels of the working image."""
+
+    scale: int = 2  # camera pixels per working pixel along each axis
+    foreground_height: float = 0.005  # above the plane: beyond the depth noise of the sensor
+    edge_height: float = 0.006  # height step between neighbouring working pixels that cuts the graph
+    edge_colour: float = 16.0  # Lab distance (uint8 Lab units) between neighbours that cuts the graph
+    luminance_weight: float = 0.5  # shading changes luminance more than chroma
+    click_radius: int = 3  # a click this close (working px) to an object still selects it
+    wall_reach: int = 12  # how far (working px) a visible side wall can extend from the object's top
+    footprint_margin: float = 0.002  # m added around the footprint when taking side walls back
+    wall_height_tolerance: float = 0.003  # m a wall pixel may exceed the region's highest point (noise)
+    wall_slope: float = 0.003  # m per working px on both sides of a pixel: steep like a wall seen from above
+    max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
+    box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
+    plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
+    plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
+    plane_tolerance: float = 0.008  # m
+    ransac_iterations: int = 64
+    ransac_samples: int = 3000
+
+
+_PLANE_MODES = ("auto", "known", "fit")
+
+
+class Segmenter:
+    """Depth-and-colour promptable segmenter; holds its parameters and a random generator for RANSAC."""
+
+    def __init__(self, params: SegmentationParams | None = None):
+        self.params = params or SegmentationParams()
+        if self.params.plane not in _PLANE_MODES:
+            raise PerceptionError(
+                "bad_parameters",
+                f"SegmentationParams.plane={self.params.plane!r}: use one of {', '.join(_PLANE_MODES)}",
+            )
+        if self.params.scale < 1:
+            raise PerceptionError("bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1")
+        self._rng = np.random.default_rng(0)
+
+    # ----------------------------------------------------------------- public
+    def segment(self, frame: RGBDFrame, prompt: PointPrompt | BoxPrompt) -> TargetMask:
+        """The mask of the object the prompt designates.
+
+        Raises PerceptionError: ``bad_prompt`` (outside the image, empty box, unknown prompt type),
+        ``bad_frame`` (malformed arrays), ``no_object_at_point`` (a click on the table or background),
+        ``no_object_in_box`` (nothing above the table inside the box), ``no_plane`` (no support plane found).
+        """
+        height, width = _check_frame(frame)
+        _check_prompt(prompt, width, height)
+        scene = self._prepare(frame)
+        if isinstance(prompt, PointPrompt):
+            region, seed = self._point_region(scene, prompt)
+            region = self._take_walls(scene, region, seed)
+            kind = "point"
+        else:
+            region, seed = self._box_region(scene, prompt)
+            kind = "box"
+        region = self._fill_small_holes(scene, region)
+        score = self._score(scene, region)
+        if isinstance(prompt, BoxPrompt):
+            score *= _box_iou(_bbox(region), self._working_box(scene, prompt))
+        mask = self._to_camera_resolution(region, height, width)
+        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
+
+    # ---------------------------------------------------------- preparation
+    def _prepare(self, frame: RGBDFrame) -> "_Scene":
+        p = self.params
+        s = p.scale
+        depth = np.ascontiguousarray(frame.depth[::s, ::s], dtype=np.float32)
+        rgb = np.ascontiguousarray(frame.rgb[::s, ::s])
+        valid = np.isfinite(depth) & (depth > 0)
+        depth = np.where(valid, depth, np.float32(np.nan))
+        K = np.asarray(frame.K, dtype=np.float64)
+        # Rays at unit depth; the working pixel (j, i) is the camera pixel (s*j, s*i).
+        ray_x = ((np.arange(depth.shape[1]) * s - K[0, 2]) / K[0, 0]).astype(np.float32)
+        ray_y = ((np.arange(depth.shape[0]) * s - K[1, 2]) / K[1, 1]).astype(np.float32)
+
+        T_plane_camera = None
+        if p.plane in ("auto", "known"):
+            T_plane_camera = _known_plane(frame.T_base_camera)
+            if T_plane_camera is None and p.plane == "known":
+                raise PerceptionError("no_plane", "frame.T_base_camera is not a finite rigid pose: cannot use the table plane z = 0")
+        if T_plane_camera is not None:
+            h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
+            if p.plane == "auto":
+                support = np.count_nonzero(np.abs(h) < p.plane_tolerance) / max(1, np.count_nonzero(valid))
+                if support < p.plane_min_support:
+                    T_plane_camera = None
+        if T_plane_camera is None:
+            T_plane_camera = self._fit_plane(depth, valid, ray_x, ray_y)
+            h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
+
+        foreground = h > p.foreground_height  # NaN compares False: no depth, no foreground
+        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
+        lab[..., 0] *= p.luminance_weight
+
+        # Links between 4-neighbours: both in the foreground, depth-continuous, colour-similar.
+        link_x = _links(h[:, 1:], h[:, :-1], lab[:, 1:], lab[:, :-1], p) & foreground[:, 1:] & foreground[:, :-1]
+        link_y = _links(h[1:], h[:-1], lab[1:], lab[:-1], p) & foreground[1:] & foreground[:-1]
+        graph = np.zeros((2 * depth.shape[0] - 1, 2 * depth.shape[1] - 1), np.uint8)
+        graph[0::2, 0::2] = foreground
+        graph[0::2, 1::2] = link_x
+        graph[1::2, 0::2] = link_y
+        return _Scene(depth, valid, h, foreground, link_x, link_y, graph, T_plane_camera, ray_x, ray_y, s)
+
+    def _fit_plane(self, depth, valid, ray_x, ray_y) -> np.ndarray:
+        """T_plane_camera of the dominant plane (z up towards the camera), by RANSAC on the depth points."""
+        p = self.params
+        rows, cols = np.nonzero(valid)
+        if rows.size < 3:
+            raise PerceptionError("no_plane", "frame.depth has fewer than 3 valid pixels: cannot fit a support plane")
+        pick = self._rng.choice(rows.size, size=min(p.ransac_samples, rows.size), replace=False)
+        r, c = rows[pick], cols[pick]
+        z = depth[r, c].astype(np.float64)
+        pts = np.stack([ray_x[c] * z, ray_y[r] * z, z], axis=1)
+        triples = self._rng.integers(0, len(pts), size=(p.ransac_iterations, 3))
+        a, b, d = pts[triples[:, 0]], pts[triples[:, 1]], pts[triples[:, 2]]
+        normals = np.cross(b - a, d - a)
+        norms = np.linalg.norm(normals, axis=1)
+        ok = norms > 1e-9
+        if not np.any(ok):
+            raise PerceptionError("no_plane", "frame.depth points are collinear: cannot fit a support plane")
+        normals, a = normals[ok] / norms[ok, None], a[ok]
+        offsets = -np.einsum("ij,ij->i", normals, a)
+        inliers = np.abs(pts @ normals.T + offsets) < p.plane_tolerance
+        best = int(np.argmax(inliers.sum(axis=0)))
+        sel = pts[inliers[:, best]]
+        centre = sel.mean(axis=0)
+        normal = np.linalg.svd(sel - centre, full_matrices=False)[2][2]
+        if normal @ -centre < 0:  # the plane's z axis points towards the camera (the origin)
+            normal = -normal
+        x_axis = np.cross([0.0, 1.0, 0.0], normal)
+        if np.linalg.norm(x_axis) < 1e-6:
+            x_axis = np.cross([1.0, 0.0, 0.0], normal)
+        x_axis /= np.linalg.norm(x_axis)
+        y_axis = np.cross(normal, x_axis)
+        R_camera_plane = np.stack([x_axis, y_axis, normal], axis=1)
+        T = np.eye(4)
+        T[:3, :3] = R_camera_plane.T
+        T[:3, 3] = -R_camera_plane.T @ centre
+        return T
+
+    # --------------------------------------------------------------- prompts
+    def _point_region(self, scene: "_Scene", prompt: PointPrompt) -> tuple[np.ndarray, tuple[int, int]]:
+        s = scene.scale
+        rows, cols = scene.foreground.shape
+        j = min(int(prompt.u) // s, cols - 1)
+        i = min(int(prompt.v) // s, rows - 1)
+        seed = self._nearest_foreground(scene, i, j)
+        if seed is None:
+            raise PerceptionError(
+                "no_object_at_point",
+                f"click ({prompt.u:.0f}, {prompt.v:.0f}): nothing stands above the table there; click on an object",
+            )
+        return self._component(scene.graph, seed), seed
+
+    def _nearest_foreground(self, scene: "_Scene", i: int, j: int) -> tuple[int, int] | None:
+        r = self.params.click_radius
+        i0, j0 = max(0, i - r), max(0, j - r)
+        window = scene.foreground[i0 : i + r + 1, j0 : j + r + 1]
+        ii, jj = np.nonzero(window)
+        if ii.size == 0:
+            return None
+        k = int(np.argmin((ii + i0 - i) ** 2 + (jj + j0 - j) ** 2))
+        return int(ii[k] + i0), int(jj[k] + j0)
+
+    @staticmethod
+    def _component(graph: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
+        """Working-resolution mask of the graph component holding the seed node."""
+        fill = np.zeros((graph.shape[0] + 2, graph.shape[1] + 2), np.uint8)
+        flags = 4 | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (1 << 8)
+        cv2.floodFill(graph, fill, (2 * seed[1], 2 * seed[0]), 1, 0, 0, flags)
+        return fill[1:-1:2, 1:-1:2].astype(bool)
+
+    def _box_region(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[np.ndarray, tuple[int, int]]:
+        p = self.params
+        box = self._working_box(scene, prompt)
+        j0, i0, j1, i1 = (int(np.floor(box[0])), int(np.floor(box[1])), int(np.ceil(box[2])), int(np.ceil(box[3])))
+        rows, cols = scene.foreground.shape
+        j0, i0, j1, i1 = max(0, j0), max(0, i0), min(cols, max(j1, j0 + 1)), min(rows, max(i1, i0 + 1))
+        count, labels = cv2.connectedComponents(scene.graph, connectivity=4, ltype=cv2.CV_32S)
+        nodes = labels[0::2, 0::2]
+        inside = nodes[i0:i1, j0:j1]
+        in_box = np.bincount(inside.ravel(), minlength=count)
+        in_box[0] = 0
+        if not np.any(in_box):
+            raise PerceptionError(
+                "no_object_in_box",
+                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): nothing stands above the table inside it",
+            )
+        candidates = np.argsort(in_box)[::-1][:3]
+        mu, mv = p.box_margin * (box[2] - box[0]), p.box_margin * (box[3] - box[1])
+        margin_window = np.zeros_like(scene.foreground)
+        margin_window[max(0, int(box[1] - mv)) : int(np.ceil(box[3] + mv)), max(0, int(box[0] - mu)) : int(np.ceil(box[2] + mu))] = True
+        best_iou, best = -1.0, None
+        for label in candidates:
+            if in_box[label] == 0:
+                continue
+            region = nodes == label
+            ii, jj = np.nonzero(inside == label)
+            seed = (int(ii[0] + i0), int(jj[0] + j0))
+            region = self._take_walls(scene, region, seed)
+            region &= margin_window
+            if not np.any(region):
+                continue
+            iou = _box_iou(_bbox(region), box)
+            if iou > best_iou:
+                best_iou, best = iou, (region, seed)
+        return best
+
+    def _working_box(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[float, float, float, float]:
+        s = scene.scale
+        return (prompt.u0 / s, prompt.v0 / s, prompt.u1 / s, prompt.v1 / s)
+
+    # ------------------------------------------------------------ clean up
+    def _take_walls(self, scene: "_Scene", region: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
+        """Add the foreground pixels next to the region that lie under its footprint on the plane and
+        not above its top: the object's visible side walls, cut from the top by the depth-continuity test."""
+        p = self.params
+        rows, cols = region.shape
+        ii, jj = np.nonzero(region)
+        r = p.wall_reach
+        i0, i1 = max(0, ii.min() - r), min(rows, ii.max() + r + 1)
+        j0, j1 = max(0, jj.min() - r), min(cols, jj.max() + r + 1)
+        roi = (slice(i0, i1), slice(j0, j1))
+        h = scene.height[roi]
+        depth = scene.depth[roi]
+        x = _plane_coordinate(scene.T_plane_camera, 0, depth, scene.ray_x[j0:j1], scene.ray_y[i0:i1])
+        y = _plane_coordinate(scene.T_plane_camera, 1, depth, scene.ray_x[j0:j1], scene.ray_y[i0:i1])
+        inner = region[roi]
+        top = float(np.max(h[inner])) + p.wall_height_tolerance
+
+        cell = p.footprint_margin
+        ox, oy = float(np.min(x[inner])) - 2 * cell, float(np.min(y[inner])) - 2 * cell
+        gx = np.round((x[inner] - ox) / cell).astype(np.int32)
+        gy = np.round((y[inner] - oy) / cell).astype(np.int32)
+        grid = np.zeros((int(gy.max()) + 3, int(gx.max()) + 3), np.uint8)
+        hull = cv2.convexHull(np.stack([gx, gy], axis=1))
+        cv2.fillConvexPoly(grid, hull, 1)
+        grid = cv2.dilate(grid, np.ones((3, 3), np.uint8))  # the hull of pixel centres falls short of the edge
+
+        candidates = scene.foreground[roi] & ~inner & (h <= top) & _steep(h, p.wall_slope)
+        ci, cj = np.nonzero(candidates)
+        cx = np.round((x[ci, cj] - ox) / cell).astype(np.int32)
+        cy = np.round((y[ci, cj] - oy) / cell).astype(np.int32)
+        inside = (cx >= 0) & (cy >= 0) & (cx < grid.shape[1]) & (cy < grid.shape[0])
+        under = np.zeros(inside.shape, bool)
+        under[inside] = grid[cy[inside], cx[inside]] > 0
+        grown = inner.astype(np.uint8)
+        grown[ci[under], cj[under]] = 1
+        fill = np.zeros((grown.shape[0] + 2, grown.shape[1] + 2), np.uint8)
+        cv2.floodFill(grown, fill, (seed[1] - j0, seed[0] - i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+        out = np.zeros_like(region)
+        out[roi] = fill[1:-1, 1:-1].astype(bool)
+        return out
+
+    def _fill_small_holes(self, scene: "_Scene", region: np.ndarray) -> np.ndarray:
+        """Fill holes that are sensor drop-outs or a few pixels of noise; keep real ones (a tape's inside)."""
+        ii, jj = np.nonzero(region)
+        i0, i1 = max(0, ii.min() - 1), min(region.shape[0], ii.max() + 2)
+        j0, j1 = max(0, jj.min() - 1), min(region.shape[1], jj.max() + 2)
+        sub = region[i0:i1, j0:j1]
+        outside = np.pad(~sub, 1, constant_values=True).astype(np.uint8)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(outside, connectivity=4)
+        if count <= 2:
+            return region
+        labels = labels[1:-1, 1:-1]
+        border = labels[0, 0] if outside[0, 0] else 0
+        no_depth = ~scene.valid[i0:i1, j0:j1]
+        holes = labels > 0
+        holes &= labels != border
+        if not np.any(holes):
+            return region
+        small = stats[:, cv2.CC_STAT_AREA] <= self.params.max_hole_area
+        all_missing = np.bincount(labels[no_depth], minlength=count) == stats[:, cv2.CC_STAT_AREA]
+        fill = holes & (small | all_missing)[labels]
+        out = region.copy()
+        out[i0:i1, j0:j1] |= fill
+        return out
+
+    def _score(self, scene: "_Scene", region: np.ndarray) -> float:
+        """Half edge agreement (boundary pixels whose outward neighbour is not linked to them),
+        half solidity (area over convex hull area)."""
+        padded = np.pad(region, 1)
+        inner = padded[1:-1, 1:-1]
+        boundary = inner & ~(padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:])
+        # A boundary pixel leaks when it is linked to a neighbour outside the region.
+        leak = np.zeros_like(region)
+        lx, ly = scene.link_x, scene.link_y
+        leak[:, :-1] |= lx & region[:, :-1] & ~region[:, 1:]
+        leak[:, 1:] |= lx & region[:, 1:] & ~region[:, :-1]
+        leak[:-1] |= ly & region[:-1] & ~region[1:]
+        leak[1:] |= ly & region[1:] & ~region[:-1]
+        n_boundary = max(1, int(np.count_nonzero(boundary)))
+        agreement = 1.0 - np.count_nonzero(leak & boundary) / n_boundary
+        ii, jj = np.nonzero(region)
+        hull = cv2.convexHull(np.stack([jj, ii], axis=1).astype(np.int32))
+        hull_area = cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0  # pixel-centre hull misses half a pixel rim
+        solidity = min(1.0, ii.size / hull_area)
+        return 0.5 * agreement + 0.5 * solidity
+
+    def _to_camera_resolution(self, region: np.ndarray, height: int, width: int) -> np.ndarray:
+        s = self.params.scale
+        if s == 1:
+            return region
+        full = np.repeat(np.repeat(region, s, axis=0), s, axis=1)
+        return np.ascontiguousarray(full[:height, :width])
+
+
+@dataclass
+class _Scene:
+    """Per-frame working arrays at the reduced resolution."""
+
+    depth: np.ndarray
+    valid: np.ndarray
+    height: np.ndarray
+    foreground: np.ndarray
+    link_x: np.ndarray
+    link_y: np.ndarray
+    graph: np.ndarray
+    T_plane_camera: np.ndarray
+    ray_x: np.ndarray
+    ray_y: np.ndarray
+    scale: int
+
+
+def _links(h_a, h_b, lab_a, lab_b, p: SegmentationParams) -> np.ndarray:
+    colour = np.sum((lab_a - lab_b) ** 2, axis=-1)
+    return (np.abs(h_a - h_b) <= p.edge_height) & (colour <= p.edge_colour**2)
+
+
+def _steep(h: np.ndarray, slope: float) -> np.ndarray:
+    """Pixels on a steep surface: the height falls (or rises) by more than ``slope`` on both sides along
+    a row or a column. A flat surface next to a wall is not steep, though one of its neighbours differs."""
+    out = np.zeros(h.shape, bool)
+    before, after = h[:, 1:-1] - h[:, :-2], h[:, 2:] - h[:, 1:-1]
+    out[:, 1:-1] |= (before * after > 0) & (np.minimum(np.abs(before), np.abs(after)) > slope)
+    before, after = h[1:-1] - h[:-2], h[2:] - h[1:-1]
+    out[1:-1] |= (before * after > 0) & (np.minimum(np.abs(before), np.abs(after)) > slope)
+    return out
+
+
+def _plane_coordinate(T_plane_camera: np.ndarray, axis: int, depth, ray_x, ray_y) -> np.ndarray:
+    """One coordinate (0 x, 1 y, 2 height) in the plane frame of every pixel of ``depth``."""
+    R, t = T_plane_camera[:3, :3], T_plane_camera[:3, 3]
+    per_unit_depth = np.float32(R[axis, 0]) * ray_x[None, :] + np.float32(R[axis, 1]) * ray_y[:, None] + np.float32(R[axis, 2])
+    return depth * per_unit_depth + np.float32(t[axis])
+
+
+def _known_plane(T_base_camera) -> np.ndarray | None:
+    """T_base_camera itself when it is a finite rigid pose with the camera above the table z = 0."""
+    if T_base_camera is None:
+        return None
+    T = np.asarray(T_base_camera, dtype=np.float64)
+    if T.shape != (4, 4) or not np.all(np.isfinite(T)):
+        return None
+    R = T[:3, :3]
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or T[2, 3] <= 0:
+        return None
+    return T
+
+
+def _check_frame(frame: RGBDFrame) -> tuple[int, int]:
+    rgb, depth = np.asarray(frame.rgb), np.asarray(frame.depth)
+    if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+        raise PerceptionError("bad_frame", f"frame.rgb has shape {rgb.shape} dtype {rgb.dtype}: expected HxWx3 uint8")
+    if depth.shape != rgb.shape[:2]:
+        raise PerceptionError("bad_frame", f"frame.depth has shape {depth.shape}: expected {rgb.shape[:2]} like frame.rgb")
+    K = np.asarray(frame.K)
+    if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
+        raise PerceptionError("bad_frame", "frame.K is not a 3x3 intrinsics matrix with positive focal lengths")
+    return rgb.shape[0], rgb.shape[1]
+
+
+def _check_prompt(prompt, width: int, height: int) -> None:
+    if isinstance(prompt, PointPrompt):
+        u, v = prompt.u, prompt.v
+        if not (np.isfinite(u) and np.isfinite(v) and 0 <= u < width and 0 <= v < height):
+            raise PerceptionError(
+                "bad_prompt", f"point prompt ({u}, {v}) is outside the {width}x{height} image: click inside it"
+            )
+        return
+    if isinstance(prompt, BoxPrompt):
+        corners = (prompt.u0, prompt.v0, prompt.u1, prompt.v1)
+        if not all(np.isfinite(c) for c in corners):
+            raise PerceptionError("bad_prompt", f"box prompt {corners} has a non-finite corner")
+        if prompt.u1 - prompt.u0 < 1 or prompt.v1 - prompt.v0 < 1:
+            raise PerceptionError(
+                "bad_prompt", f"box prompt {corners} is empty: give (u0, v0, u1, v1) with u1 > u0 and v1 > v0"
+            )
+        if prompt.u0 < 0 or prompt.v0 < 0 or prompt.u1 > width or prompt.v1 > height:
+            raise PerceptionError(
+                "bad_prompt", f"box prompt {corners} reaches outside the {width}x{height} image: clip it to the image"
+            )
+        return
+    raise PerceptionError(
+        "bad_prompt", f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"
+    )
+
+
+def _bbox(region: np.ndarray) -> tuple[float, float, float, float]:
+    """(u0, v0, u1, v1) of a working mask, pixel edges included."""
+    ii, jj = np.nonzero(region)
+    return (float(jj.min()), float(ii.min()), float(jj.max() + 1), float(ii.max() + 1))
+
+
+def _box_iou(a, b) -> float:
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    if w <= 0 or h <= 0:
+        return 0.0
+    inter = w * h
+    return inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+
+
+_default_segmenter: Segmenter | None = None
+
+
+def segment(frame: RGBDFrame, prompt: PointPrompt | BoxPrompt) -> TargetMask:
+    """The mask of the object the prompt designates, with default parameters (see Segmenter.segment)."""
+    global _default_segmenter
+    if _default_segmenter is None:
+        _default_segmenter = Segmenter()
+    return _default_segmenter.segment(frame, prompt)

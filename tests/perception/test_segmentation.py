@@ -1,0 +1,229 @@
+"""Promptable segmentation on synthetic ray-cast RGB-D frames: boxes and upright cylinders on the
+table z = 0, seen by the workcell's top-down camera, with seeded depth noise and holes."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from hardware.types import RGBDFrame
+from perception.errors import PerceptionError
+from perception.segmentation import BoxPrompt, PointPrompt, SegmentationParams, Segmenter, segment
+
+WIDTH, HEIGHT = 640, 480
+CAMERA_POSITION = np.array([0.0, -0.45, 0.75])
+
+
+@dataclass(frozen=True)
+class Solid:
+    """An upright box (half sizes a, b, yaw) or cylinder (radius a) standing on z = bottom."""
+
+    kind: str
+    centre: tuple[float, float]
+    a: float
+    b: float
+    bottom: float
+    top: float
+    colour: tuple[int, int, int]
+    yaw: float = 0.0
+
+
+def camera() -> tuple[np.ndarray, np.ndarray]:
+    f = (HEIGHT / 2) / np.tan(np.radians(45.0) / 2)
+    K = np.array([[f, 0, WIDTH / 2], [0, f, HEIGHT / 2], [0, 0, 1.0]])
+    T = np.eye(4)
+    T[:3, :3] = np.diag([-1.0, 1.0, -1.0])  # optical x = -x_base, y = +y_base, z = down (jaco2.toml's up = -y)
+    T[:3, 3] = CAMERA_POSITION
+    return K, T
+
+
+def _hit(solid: Solid, origin: np.ndarray, rays: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ray parameter of the first hit (inf for a miss) and whether that hit is on the top face."""
+    c, s = np.cos(solid.yaw), np.sin(solid.yaw)
+    o = origin - np.array([solid.centre[0], solid.centre[1], 0.0])
+    ox, oy = c * o[0] + s * o[1], -s * o[0] + c * o[1]
+    dx, dy = c * rays[:, 0] + s * rays[:, 1], -s * rays[:, 0] + c * rays[:, 1]
+    dz = rays[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tz0, tz1 = (solid.top - o[2]) / dz, (solid.bottom - o[2]) / dz
+        z_near, z_far = np.minimum(tz0, tz1), np.maximum(tz0, tz1)
+        if solid.kind == "box":
+            tx0, tx1 = (-solid.a - ox) / dx, (solid.a - ox) / dx
+            ty0, ty1 = (-solid.b - oy) / dy, (solid.b - oy) / dy
+            side_near = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
+            side_far = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
+        else:
+            qa = dx**2 + dy**2
+            qb = 2 * (ox * dx + oy * dy)
+            qc = ox**2 + oy**2 - solid.a**2
+            disc = qb**2 - 4 * qa * qc
+            root = np.sqrt(np.where(disc >= 0, disc, np.nan))
+            side_near, side_far = (-qb - root) / (2 * qa), (-qb + root) / (2 * qa)
+    near = np.maximum(z_near, side_near)
+    far = np.minimum(z_far, side_far)
+    hit = np.isfinite(near) & (near <= far) & (near > 0)
+    return np.where(hit, near, np.inf), z_near >= side_near
+
+
+def render(solids: list[Solid], seed: int, noise: bool = True) -> tuple[RGBDFrame, np.ndarray]:
+    """Frame and ground-truth ids (-1 table) of the solids on a grey table."""
+    rng = np.random.default_rng(seed)
+    K, T = camera()
+    u, v = np.meshgrid(np.arange(WIDTH), np.arange(HEIGHT))
+    rays_cam = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u, float)], -1).reshape(-1, 3)
+    rays = rays_cam @ T[:3, :3].T
+    t_best = -CAMERA_POSITION[2] / rays[:, 2]  # the table plane z = 0
+    ids = np.full(t_best.shape, -1)
+    top = np.zeros(t_best.shape, bool)
+    for k, solid in enumerate(solids):
+        t, on_top = _hit(solid, CAMERA_POSITION, rays)
+        closer = t < t_best
+        t_best[closer], ids[closer], top[closer] = t[closer], k, on_top[closer]
+    depth = (t_best * rays_cam[:, 2]).reshape(HEIGHT, WIDTH).astype(np.float32)
+    palette = np.array([s.colour for s in solids] + [(128, 124, 118)], float)
+    shade = np.where(top | (ids < 0), 1.0, 0.75)
+    rgb = palette[ids] * shade[:, None] + rng.normal(0, 3, (ids.size, 3))
+    rgb = np.clip(rgb, 0, 255).astype(np.uint8).reshape(HEIGHT, WIDTH, 3)
+    if noise:
+        depth += rng.normal(0, 0.002, depth.shape).astype(np.float32) * depth**2
+        depth[rng.random(depth.shape) < 0.002] = 0.0
+    return RGBDFrame(rgb=rgb, depth=depth, K=K, T_base_camera=T, stamp=0.0), ids.reshape(HEIGHT, WIDTH)
+
+
+def project(x: float, y: float, z: float) -> tuple[float, float]:
+    K, T = camera()
+    p = T[:3, :3].T @ (np.array([x, y, z]) - T[:3, 3])
+    return K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
+
+
+def box_of(ids: np.ndarray, k: int) -> BoxPrompt:
+    v, u = np.nonzero(ids == k)
+    return BoxPrompt(float(u.min()), float(v.min()), float(u.max() + 1), float(v.max() + 1))
+
+
+def iou(mask: np.ndarray, truth: np.ndarray) -> float:
+    return np.count_nonzero(mask & truth) / max(1, np.count_nonzero(mask | truth))
+
+
+# Touching: a red box against a blue box of the same height, and a yellow cylinder against the red box.
+TOUCHING = [
+    Solid("box", (-0.03, -0.45), 0.03, 0.02, 0.0, 0.04, (200, 40, 40)),
+    Solid("box", (0.03, -0.45), 0.03, 0.025, 0.0, 0.04, (40, 60, 200)),
+    Solid("cylinder", (-0.03, -0.40), 0.03, 0.0, 0.0, 0.06, (220, 200, 40)),
+]
+# Stacked: a small box on a big one of the same colour, off the optical axis so side walls show.
+STACKED = [
+    Solid("box", (0.10, -0.52), 0.05, 0.04, 0.0, 0.03, (60, 160, 70)),
+    Solid("box", (0.10, -0.52), 0.02, 0.015, 0.03, 0.06, (60, 160, 70), yaw=0.4),
+]
+
+
+@pytest.fixture(scope="module")
+def touching():
+    return render(TOUCHING, seed=1)
+
+
+@pytest.fixture(scope="module")
+def stacked():
+    return render(STACKED, seed=2)
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_point_prompt_separates_touching_objects(touching, k):
+    frame, ids = touching
+    u, v = project(*TOUCHING[k].centre, TOUCHING[k].top)
+    result = segment(frame, PointPrompt(u, v))
+    assert result.prompt == "point"
+    assert result.mask.shape == (HEIGHT, WIDTH) and result.mask.dtype == bool
+    assert iou(result.mask, ids == k) >= 0.8
+    assert 0.0 <= result.score <= 1.0
+
+
+@pytest.mark.parametrize("k", [0, 1, 2])
+def test_box_prompt_separates_touching_objects(touching, k):
+    frame, ids = touching
+    result = segment(frame, box_of(ids, k))
+    assert result.prompt == "box"
+    assert iou(result.mask, ids == k) >= 0.8
+
+
+def test_stacked_object_is_cut_from_the_one_below(stacked):
+    frame, ids = stacked
+    top = segment(frame, PointPrompt(*project(*STACKED[1].centre, STACKED[1].top)))
+    assert iou(top.mask, ids == 1) >= 0.8
+    assert np.count_nonzero(top.mask & (ids == 0)) < 0.1 * np.count_nonzero(ids == 1)
+    below_u, below_v = project(STACKED[0].centre[0] + 0.04, STACKED[0].centre[1], STACKED[0].top)
+    below = segment(frame, PointPrompt(below_u, below_v))
+    assert iou(below.mask, ids == 0) >= 0.8
+    assert np.count_nonzero(below.mask & (ids == 1)) < 0.1 * np.count_nonzero(ids == 1)
+
+
+@pytest.mark.parametrize("k", [0, 1])
+def test_box_prompt_on_stacked_objects(stacked, k):
+    frame, ids = stacked
+    assert iou(segment(frame, box_of(ids, k)).mask, ids == k) >= 0.8
+
+
+def test_side_walls_belong_to_the_object(stacked):
+    frame, ids = stacked
+    walls = (ids == 0) & (frame.depth > 0)
+    walls &= np.abs(frame.depth - np.median(frame.depth[ids == 0])) > 0.01  # the visible sides, below the top face
+    assert np.count_nonzero(walls) > 50, "scene must show side walls for this test to mean anything"
+    mask = segment(frame, box_of(ids, 0)).mask
+    assert np.count_nonzero(mask & walls) >= 0.7 * np.count_nonzero(walls)
+
+
+def test_table_click_is_no_object(touching):
+    frame, _ = touching
+    with pytest.raises(PerceptionError) as err:
+        segment(frame, PointPrompt(*project(0.15, -0.60, 0.0)))
+    assert err.value.reason == "no_object_at_point"
+
+
+def test_empty_table_box_is_no_object(touching):
+    frame, _ = touching
+    u, v = project(0.15, -0.60, 0.0)
+    with pytest.raises(PerceptionError) as err:
+        segment(frame, BoxPrompt(u - 10, v - 10, u + 10, v + 10))
+    assert err.value.reason == "no_object_in_box"
+
+
+@pytest.mark.parametrize(
+    "prompt",
+    [
+        PointPrompt(-1, 10),
+        PointPrompt(10, HEIGHT),
+        PointPrompt(float("nan"), 10),
+        BoxPrompt(600, 10, 700, 50),
+        BoxPrompt(-5, 10, 40, 50),
+        BoxPrompt(100, 100, 100, 150),
+        BoxPrompt(120, 100, 110, 150),
+        (100, 100),
+    ],
+)
+def test_bad_prompts_are_rejected(touching, prompt):
+    frame, _ = touching
+    with pytest.raises(PerceptionError) as err:
+        segment(frame, prompt)
+    assert err.value.reason == "bad_prompt"
+    assert "\n" not in str(err.value)
+
+
+def test_fitted_plane_when_the_camera_pose_is_unknown(touching):
+    frame, ids = touching
+    unknown = RGBDFrame(frame.rgb, frame.depth, frame.K, np.eye(4), 0.0)  # e.g. a dataset image
+    u, v = project(*TOUCHING[1].centre, TOUCHING[1].top)
+    assert iou(segment(unknown, PointPrompt(u, v)).mask, ids == 1) >= 0.8
+    fit = Segmenter(SegmentationParams(plane="fit"))
+    assert iou(fit.segment(frame, box_of(ids, 2)).mask, ids == 2) >= 0.8
+
+
+def test_clear_object_scores_higher_than_a_ragged_one(touching):
+    frame, ids = touching
+    good = segment(frame, box_of(ids, 1))
+    ragged_rgb = frame.rgb.copy()
+    rng = np.random.default_rng(5)
+    ragged_rgb[ids == 1] = rng.integers(0, 255, (np.count_nonzero(ids == 1), 3), dtype=np.uint8)  # no colour coherence
+    ragged = segment(RGBDFrame(ragged_rgb, frame.depth, frame.K, frame.T_base_camera, 0.0), box_of(ids, 1))
+    assert good.score > ragged.score
