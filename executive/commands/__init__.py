@@ -14,5 +14,6 @@ COMMAND_MODULES = (
     "eval",
     "evaluate_grasps",
     "train_grasp_net",
+    "train_detector",
     "prune_detector",
 )

@@ -1,0 +1,118 @@
+"""Render the detector's training set from the simulation.
+
+Like the seed paper's set (1002 images at about 300x300, 4615 instances,
+70/10/20 split), the images show cluttered and stacked arrangements of the
+ten categories, seen by the robot's top-down camera. Boxes come from the
+renderer's ground-truth segmentation (the visible pixels of each object), so
+they are exact; random shapes in the scenes are not a class and stay
+unlabelled (the detector learns to ignore them). Objects with fewer than
+``min_pixels`` visible pixels (almost hidden under others) are not labelled.
+
+The set is deterministic from its seed: image i is scene type
+``scenes[i % len(scenes)]`` built with seed ``seed * 100000 + i``; the split
+is a seeded permutation. Output folder (outside git):
+
+    dataset.json        format, classes, image size, generator parameters,
+                        per image {file, scene, seed, boxes [[u0, v0, u1, v1]], labels}, splits
+    images/NNNNN.png    RGB, resized from the camera resolution to ``image_size``
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from perception.detector import CATEGORIES
+
+DATA_FORMAT = "grasp-executive-detector-data/1"
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    n_images: int = 1002
+    seed: int = 0
+    scenes: tuple[str, ...] = ("cluttered", "stacked")
+    image_size: tuple[int, int] = (320, 240)  # (width, height): half the default camera's 640x480
+    min_pixels: int = 150  # visible pixels at camera resolution for an object to be labelled
+    split: tuple[float, float, float] = (0.7, 0.1, 0.2)
+
+
+def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) -> tuple[list[list[float]], list[int]]:
+    """Tight boxes (u0, v0, u1, v1), exclusive right/bottom edge, of the visible pixels of each category object."""
+    boxes, labels = [], []
+    for obj in objects:
+        if obj.category not in CATEGORIES:
+            continue
+        rows, cols = np.nonzero(segmentation == obj.body_id)
+        if len(rows) < min_pixels:
+            continue
+        boxes.append([float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1)])
+        labels.append(CATEGORIES.index(obj.category))
+    return boxes, labels
+
+
+def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> dict[str, list[int]]:
+    order = np.random.default_rng(seed).permutation(n)
+    n_train = int(round(fractions[0] * n))
+    n_val = int(round(fractions[1] * n))
+    return {
+        "train": sorted(int(i) for i in order[:n_train]),
+        "val": sorted(int(i) for i in order[n_train : n_train + n_val]),
+        "test": sorted(int(i) for i in order[n_train + n_val :]),
+    }
+
+
+def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), log: Callable[[str], None] = print) -> dict:
+    """Render ``config.n_images`` scenes into ``folder``; resumes if the folder already holds some of them."""
+    from hardware.sim import SimWorkcell  # pybullet only when rendering
+
+    folder = Path(folder)
+    (folder / "images").mkdir(parents=True, exist_ok=True)
+    partial = folder / "partial.jsonl"
+    done = {}
+    if partial.is_file():
+        for line in partial.read_text().splitlines():
+            entry = json.loads(line)
+            if (folder / entry["file"]).is_file():
+                done[entry["index"]] = entry
+    with open(partial, "a") as out:
+        for i in range(config.n_images):
+            if i in done:
+                continue
+            scene = config.scenes[i % len(config.scenes)]
+            scene_seed = config.seed * 100000 + i
+            with SimWorkcell(scene=scene, seed=scene_seed, depth_noise=False) as cell:
+                frame = cell.robot.camera.capture()
+                boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, config.min_pixels)
+            h, w = frame.rgb.shape[:2]
+            sx, sy = config.image_size[0] / w, config.image_size[1] / h
+            image = cv2.resize(frame.rgb, config.image_size, interpolation=cv2.INTER_AREA)
+            name = f"images/{i:05d}.png"
+            cv2.imwrite(str(folder / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+            entry = {
+                "index": i, "file": name, "scene": scene, "seed": scene_seed,
+                "boxes": [[b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy] for b in boxes], "labels": labels,
+            }
+            out.write(json.dumps(entry) + "\n")
+            out.flush()
+            done[i] = entry
+            if (i + 1) % 25 == 0:
+                log(f"rendered {i + 1}/{config.n_images} images")
+    entries = [done[i] for i in range(config.n_images)]
+    instances = np.bincount([k for e in entries for k in e["labels"]], minlength=len(CATEGORIES))
+    index = {
+        "format": DATA_FORMAT,
+        "classes": list(CATEGORIES),
+        "image_size": list(config.image_size),
+        "generator": {**asdict(config), "camera_size": [w, h], "instances": int(instances.sum()),
+                      "instances_per_class": dict(zip(CATEGORIES, instances.tolist()))},
+        "images": entries,
+        "splits": split_indices(config.n_images, config.split, config.seed),
+    }
+    (folder / "dataset.json").write_text(json.dumps(index))
+    log(f"wrote {folder / 'dataset.json'}: {config.n_images} images, {int(instances.sum())} instances")
+    return index

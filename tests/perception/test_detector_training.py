@@ -1,0 +1,95 @@
+"""Detector training pieces: mAP on hand-made boxes, task-aligned assignment, a short training run with resume."""
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from perception.detector import CATEGORIES, DetectorConfig, DetectorNet
+from perception.detector_training import (
+    TrainConfig,
+    average_precision,
+    augment,
+    load_dataset,
+    match_detections,
+    mean_average_precision,
+    task_aligned_assign,
+    train,
+)
+from perception.errors import PerceptionError
+from synthetic_detection import write_synthetic_dataset
+
+torch.set_num_threads(1)
+TINY = DetectorConfig(widths=(8, 8, 16, 16, 16), head_width=8, input_size=(160, 128))
+
+
+def test_average_precision_of_a_hand_made_ranking():
+    # 2 ground truths; detections TP (0.9), FP (0.8), TP (0.7):
+    # precision envelope 1 up to recall 0.5, then 2/3 up to recall 1.
+    tp = np.array([[True], [False], [True]])
+    ap = average_precision(tp, np.array([0.9, 0.8, 0.7]), num_gt=2)
+    assert ap[0] == pytest.approx(0.5 * 1.0 + 0.5 * 2 / 3)
+    assert np.isnan(average_precision(np.zeros((0, 1), bool), np.zeros(0), 0)[0])
+
+
+def test_matching_uses_each_ground_truth_once_and_respects_class_and_threshold():
+    gt = np.array([[0, 0, 10, 10], [20, 0, 30, 10]])
+    pred = np.array([[0, 0, 10, 10], [0, 0, 10, 10], [20, 0, 30, 12], [20, 0, 30, 10]])
+    tp = match_detections(pred, np.array([0.9, 0.8, 0.7, 0.6]), np.array([0, 0, 0, 1]), gt, np.array([0, 0]), thresholds=[0.5, 0.9])
+    # duplicate of gt 0 is a FP; box 2 overlaps gt 1 with IoU 100/120 (TP at 0.5, not at 0.9); box 3 has the wrong class
+    assert tp.tolist() == [[True, True], [False, False], [True, False], [False, False]]
+
+
+def test_map_is_one_for_perfect_predictions_and_drops_with_a_miss():
+    gt = [(np.array([[0, 0, 10, 10], [20, 20, 40, 40]], float), np.array([0, 3]))]
+    perfect = [(gt[0][0], np.array([0.9, 0.8]), gt[0][1])]
+    result = mean_average_precision(perfect, gt, CATEGORIES)
+    assert result["mAP50"] == pytest.approx(1.0) and result["mAP50-95"] == pytest.approx(1.0)
+    assert np.isnan(result["per_class"]["turtle"]["AP50"])  # no instances: not part of the mean
+    missing = [(gt[0][0][:1], np.array([0.9]), gt[0][1][:1])]
+    assert mean_average_precision(missing, gt, CATEGORIES)["mAP50"] == pytest.approx(0.5)
+
+
+def test_assignment_picks_cells_inside_the_box_of_its_class():
+    points = torch.tensor([[4.0, 4.0], [12.0, 4.0], [4.0, 12.0], [12.0, 12.0], [28.0, 28.0]])
+    pred = torch.tensor([[0.0, 0.0, 16.0, 16.0]] * 4 + [[24.0, 24.0, 32.0, 32.0]])[None]
+    scores = torch.full((1, 5, 3), 0.5)
+    gt_boxes = torch.tensor([[[0.0, 0.0, 16.0, 16.0]]])
+    target_boxes, target_scores, fg = task_aligned_assign(scores, pred, points, gt_boxes, torch.tensor([[2]]), torch.tensor([[True]]), topk=2)
+    assert fg[0].tolist().count(True) == 2 and not fg[0, 4]
+    assert torch.all(target_scores[0, fg[0], 2] > 0.99) and torch.all(target_scores[0, :, :2] == 0)
+    assert torch.equal(target_boxes[0, fg[0]], gt_boxes[0].expand(2, 4))
+
+
+def test_augment_keeps_boxes_on_their_objects():
+    rng = np.random.default_rng(3)
+    img = np.zeros((64, 96, 3), np.uint8)
+    img[10:30, 20:50] = 255
+    box = np.array([[20, 10, 50, 30]], np.float32)
+    for _ in range(10):
+        out, boxes, labels = augment(img, box, np.array([4]), rng)
+        if len(boxes):
+            u0, v0, u1, v1 = boxes[0].round().astype(int)
+            assert out[v0 + 2 : v1 - 2, u0 + 2 : u1 - 2].min() > 150  # value jitter is at most -30 %
+            assert labels.tolist() == [4]
+
+
+def test_short_training_improves_and_resumes(tmp_path):
+    folder = write_synthetic_dataset(tmp_path / "data", 24, size=(160, 120))
+    data = load_dataset(folder, TINY.input_size)
+    assert data.images[0].shape == (128, 160, 3)
+    model = DetectorNet(TINY)
+    ckpt = tmp_path / "ckpt.pt"
+    log = tmp_path / "log.jsonl"
+    config = TrainConfig(epochs=4, batch_size=4, lr=5e-3, threads=1)
+    _, history = train(model, data, config, checkpoint=ckpt, log=lambda s: None, log_file=log)
+    assert history[-1]["loss"] < history[0]["loss"]
+    _, resumed = train(DetectorNet(TINY), data, TrainConfig(epochs=5, batch_size=4, lr=5e-3, threads=1), checkpoint=ckpt, resume=True, log=lambda s: None, log_file=log)
+    assert [h["epoch"] for h in resumed] == [1, 2, 3, 4, 5]
+    assert [json.loads(line)["epoch"] for line in log.read_text().splitlines()] == [1, 2, 3, 4, 5]
+
+
+def test_missing_data_folder_names_the_index(tmp_path):
+    with pytest.raises(PerceptionError, match="dataset.json") as err:
+        load_dataset(tmp_path, (160, 128))
+    assert err.value.reason == "missing_data"
