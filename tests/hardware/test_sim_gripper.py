@@ -1,0 +1,56 @@
+"""SimGripper: a box between the fingers is held, survives a lift, and held() confirms it."""
+import numpy as np
+
+from hardware.types import MotionState
+from tests.hardware.conftest import BOX_XY, run_until_done, smooth_trajectory, top_down_ik
+
+
+def _close(cell, timeout=3.0):
+    gripper = cell.robot.gripper
+    gripper.close()
+    waited = 0.0
+    while gripper.status().moving and waited < timeout:
+        cell.robot.advance(0.05)
+        waited += 0.05
+    return gripper.status()
+
+
+def test_gripper_holds_a_box_and_held_is_true_after_lift(box_cell):
+    arm, gripper = box_cell.robot.arm, box_cell.robot.gripper
+    assert abs(gripper.status().opening - gripper.max_opening) < 1e-3
+    home = arm.joint_positions()
+    pre = top_down_ik(box_cell, (BOX_XY[0], BOX_XY[1], 0.20), home)
+    grasp = top_down_ik(box_cell, (BOX_XY[0], BOX_XY[1], 0.055), pre)
+    lifted = top_down_ik(box_cell, (BOX_XY[0], BOX_XY[1], 0.25), grasp)
+    for goal in (pre, grasp):
+        arm.execute(smooth_trajectory(arm, goal))
+        assert run_until_done(box_cell).state == MotionState.SUCCEEDED
+    status = _close(box_cell)
+    assert status.holds_object and not status.moving
+    assert 0.03 < status.opening < 0.08  # stopped on the 5.6 cm wide box
+    arm.execute(smooth_trajectory(arm, lifted))
+    assert run_until_done(box_cell).state == MotionState.SUCCEEDED
+    box = box_cell.objects[0]
+    assert box_cell.object_height(box) > 0.10
+    assert box_cell.held(box)
+    assert gripper.status().holds_object
+    gripper.open()
+    box_cell.robot.advance(1.5)
+    assert box_cell.object_height(box) < 0.01  # dropped back onto the table
+    assert not box_cell.held(box)
+
+
+def test_closing_on_nothing_does_not_report_an_object(box_cell):
+    status = _close(box_cell)
+    assert not status.holds_object
+    assert status.opening < 0.01
+    assert status.reason == "closed_empty"
+
+
+def test_open_to_a_width(box_cell):
+    gripper = box_cell.robot.gripper
+    _close(box_cell)
+    gripper.open(0.08)
+    box_cell.robot.advance(1.5)
+    assert not gripper.status().moving
+    assert abs(gripper.status().opening - 0.08) < 0.005
