@@ -29,6 +29,8 @@ import numpy as np
 from perception.detector import CATEGORIES
 
 DATA_FORMAT = "grasp-executive-detector-data/1"
+RESEED_ATTEMPTS = 5
+RESEED_STRIDE = 1_000_003  # derived seeds stay clear of the seeds of other images
 
 
 @dataclass(frozen=True)
@@ -47,12 +49,28 @@ def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) 
     for obj in objects:
         if obj.category not in CATEGORIES:
             continue
-        rows, cols = np.nonzero(segmentation == obj.body_id)
+        rows, cols = np.nonzero(segmentation == obj.id)
         if len(rows) < min_pixels:
             continue
         boxes.append([float(cols.min()), float(rows.min()), float(cols.max() + 1), float(rows.max() + 1)])
         labels.append(CATEGORIES.index(obj.category))
     return boxes, labels
+
+
+def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int):
+    """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
+    from hardware.errors import SceneError
+
+    for attempt in range(RESEED_ATTEMPTS):
+        scene_seed = seed + attempt * RESEED_STRIDE
+        try:
+            with workcell_class(scene=scene, seed=scene_seed, depth_noise=False) as cell:
+                frame = cell.robot.camera.capture()
+                boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)
+            return frame, boxes, labels, scene_seed
+        except SceneError:
+            continue
+    raise SceneError(f"scene '{scene}': no stable arrangement for seed {seed} or {RESEED_ATTEMPTS - 1} derived seeds")
 
 
 def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> dict[str, list[int]]:
@@ -84,10 +102,7 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             if i in done:
                 continue
             scene = config.scenes[i % len(config.scenes)]
-            scene_seed = config.seed * 100000 + i
-            with SimWorkcell(scene=scene, seed=scene_seed, depth_noise=False) as cell:
-                frame = cell.robot.camera.capture()
-                boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, config.min_pixels)
+            frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels)
             h, w = frame.rgb.shape[:2]
             sx, sy = config.image_size[0] / w, config.image_size[1] / h
             image = cv2.resize(frame.rgb, config.image_size, interpolation=cv2.INTER_AREA)
