@@ -1,0 +1,142 @@
+"""What every leaf of the grasp tree shares: the stack from ``setup``, reason codes, stage events, a worker.
+
+Conventions the leaves follow (py_trees idioms):
+
+- ``__init__`` takes plain configuration (typed input ports with defaults
+  carry the per-node settings written in the tree file).
+- ``setup(stack=...)`` receives the :class:`executive.stack.Stack`.
+- ``initialise`` starts work (a worker job or a command to the robot),
+  ``update`` polls and returns at once, ``terminate(INVALID)`` cancels.
+- A FAILURE always writes a snake_case reason code to the blackboard key
+  ``/reason`` (recoveries and the result read it) and to the cycle record.
+"""
+from __future__ import annotations
+
+import time
+from concurrent.futures import Future
+from typing import Any, Callable
+
+import py_trees
+from py_trees.common import Access, Status
+from py_trees.ports import BehaviourWithPorts
+
+REASON_KEY = "/reason"
+
+
+def stage_label(name: str) -> str:
+    """The node's own name without the parent prefix the XML parser adds ("Attempt.Perceive" -> "Perceive")."""
+    return name.rsplit(".", 1)[-1]
+
+
+class ReasonBoard:
+    """Access to the shared ``/reason`` blackboard key (WRITE access also reads)."""
+
+    def __init__(self, owner: py_trees.behaviour.Behaviour, access: Access):
+        self._client = owner.attach_blackboard_client(name=f"{owner.name}/reason")
+        self._client.register_key(key=REASON_KEY, access=access)
+
+    def get(self) -> str:
+        return self._client.get(REASON_KEY) if self._client.exists(REASON_KEY) else ""
+
+    def set(self, reason: str) -> None:
+        self._client.set(REASON_KEY, reason)
+
+
+class StageBehaviour(BehaviourWithPorts):
+    """Base of the project's leaves (abstract: declares no ports, so it is not registered as a tag).
+
+    Subclasses set ``STAGE`` to the stage name used in events (None: no stage
+    events, for guards and the instruction wait).
+    """
+
+    STAGE: str | None = None
+
+    def __init__(self, name: str, **kwargs: Any):
+        super().__init__(name=name, **kwargs)
+        self.stack = None
+        self.reason = ""
+        self.message = ""
+        self._reason_board = ReasonBoard(self, Access.WRITE)
+        self._future: Future | None = None
+        self._t0_wall: float | None = None
+        self._t0_robot = 0.0
+        self.label = stage_label(name)
+
+    def setup(self, **kwargs: Any) -> None:
+        if "stack" not in kwargs:
+            raise RuntimeError(f"{self.label}: setup needs stack=<executive.stack.Stack>")
+        self.stack = kwargs["stack"]
+
+    # -- reason codes -------------------------------------------------------------------------
+    def fail(self, reason: str, message: str = "") -> Status:
+        """Record why this leaf failed and return FAILURE."""
+        self.reason, self.message = reason, message or reason
+        self._reason_board.set(reason)
+        self.feedback_message = f"{reason}: {self.message}"
+        if self.stack is not None and self.stack.cycle is not None:
+            self.stack.cycle.reason, self.stack.cycle.message = reason, self.message
+        return Status.FAILURE
+
+    # -- non-blocking work --------------------------------------------------------------------
+    def start_work(self, fn: Callable, *args: Any) -> None:
+        """Run ``fn(*args)`` on the stack's worker thread; ``work_done`` / ``work_result`` poll it."""
+        self._future = self.stack.worker.submit(fn, *args)
+
+    def work_done(self) -> bool:
+        return self._future is not None and self._future.done()
+
+    def work_result(self) -> Any:
+        """The job's return value; re-raises what the job raised."""
+        future, self._future = self._future, None
+        return future.result()
+
+    def drop_work(self) -> None:
+        """Forget a job on pre-emption (a running job cannot be interrupted; its result is discarded)."""
+        if self._future is not None:
+            self._future.cancel()
+            self._future = None
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID:
+            self.drop_work()
+
+    # -- stage events -------------------------------------------------------------------------
+    def tick(self):
+        if self.status != Status.RUNNING:
+            self.reason = self.message = ""
+            self._begin_stage()
+        yield from super().tick()
+
+    def stop(self, new_status: Status = Status.INVALID) -> None:
+        super().stop(new_status)
+        if self._t0_wall is not None:
+            self._end_stage(new_status)
+
+    def _instruction_id(self) -> int | None:
+        current = self.stack.instructions.current if self.stack is not None else None
+        return current.id if current is not None else None
+
+    def _begin_stage(self) -> None:
+        if self.STAGE is None or self.stack is None:
+            return
+        self._t0_wall = time.perf_counter()
+        self._t0_robot = self.stack.robot.now()
+        self.stack.events.emit("stage", id=self._instruction_id(), stage=self.label, kind=self.STAGE, status="running")
+
+    def _end_stage(self, status: Status) -> None:
+        wall_ms = (time.perf_counter() - self._t0_wall) * 1000.0
+        self._t0_wall = None
+        fields = {
+            "id": self._instruction_id(),
+            "stage": self.label,
+            "kind": self.STAGE,
+            "status": status.value.lower(),
+            "duration_ms": round(wall_ms, 3),
+            "robot_s": round(self.stack.robot.now() - self._t0_robot, 4),
+        }
+        if status == Status.FAILURE:
+            fields["reason"] = self.reason
+            fields["message"] = self.message
+        if self.stack.cycle is not None:
+            self.stack.cycle.add_time(self.label, wall_ms)
+        self.stack.events.emit("stage", **fields)

@@ -1,0 +1,109 @@
+"""Control nodes py_trees 2.6 lacks, usable from tree files: RecoveryNode and BoundedRetry.
+
+Both choose by the failure's reason code (the ``/reason`` blackboard key),
+because the right fix depends on what failed: an unreachable grasp should
+move on to the next candidate, not be planned again.
+"""
+from typing import Any, Iterator
+
+import py_trees
+from py_trees.common import Access, Status
+from py_trees.ports import PortsMixin
+
+from executive.behaviours.base import ReasonBoard
+
+
+def _reason_set(text: str) -> frozenset[str]:
+    return frozenset(part.strip() for part in text.replace(";", ",").split(",") if part.strip())
+
+
+class RecoveryNode(PortsMixin, py_trees.composites.Composite):
+    """Nav2's recovery pattern: child 1 is the task, child 2 its fix.
+
+    When the task fails (with a reason in ``recover_on``, or any reason if
+    that is empty), the fix runs; if the fix succeeds the task runs again, at
+    most ``retries`` times. The node fails when the fix fails, the retries are
+    spent, or the reason is not one the fix addresses.
+    """
+
+    INPUT_PORTS: dict = {}
+    OUTPUT_PORTS: dict = {}
+
+    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour] | None = None, retries: int = 3, recover_on: str = "", **kwargs: Any):
+        super().__init__(name=name, children=children, **kwargs)
+        if len(self.children) != 2:
+            raise ValueError(f"RecoveryNode '{name}' needs exactly two children (task, recovery), got {len(self.children)}")
+        self.retries = int(retries)
+        self.recover_on = _reason_set(recover_on)
+        self._reason = ReasonBoard(self, Access.READ)
+        self.recoveries = 0
+
+    def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
+        task, fix = self.children
+        if self.status != Status.RUNNING:
+            for child in self.children:
+                if child.status != Status.INVALID:
+                    child.stop(Status.INVALID)
+            self.current_child = task
+            self.recoveries = 0
+            self.initialise()
+        while True:
+            child = self.current_child
+            yield from child.tick()
+            if child.status == Status.RUNNING:
+                self.status = Status.RUNNING
+                yield self
+                return
+            if child is task:
+                if child.status == Status.SUCCESS:
+                    break
+                reason = self._reason.get()
+                if self.recoveries >= self.retries or (self.recover_on and reason not in self.recover_on):
+                    break
+                self.current_child = fix
+            else:
+                if child.status != Status.SUCCESS:
+                    break
+                self.recoveries += 1
+                self.current_child = task
+        self.stop(self.current_child.status)
+        yield self
+
+
+class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
+    """Runs its child again after a failure, up to ``attempts`` runs in all, unless the
+    failure's reason is in ``give_up_on`` (retrying would fail the same way).
+
+    Records the attempt number in the stack's cycle record for the result.
+    """
+
+    INPUT_PORTS: dict = {}
+    OUTPUT_PORTS: dict = {}
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: int = 3, give_up_on: str = "", **kwargs: Any):
+        super().__init__(name=name, child=child, **kwargs)
+        self.attempts = int(attempts)
+        self.give_up_on = _reason_set(give_up_on)
+        self._reason = ReasonBoard(self, Access.READ)
+        self.stack = None
+        self.failures = 0
+
+    def setup(self, **kwargs: Any) -> None:
+        self.stack = kwargs.get("stack")
+
+    def initialise(self) -> None:
+        self.failures = 0
+        self._record_attempt()
+
+    def _record_attempt(self) -> None:
+        if self.stack is not None and self.stack.cycle is not None:
+            self.stack.cycle.attempts = self.failures + 1
+
+    def update(self) -> Status:
+        if self.decorated.status != Status.FAILURE:
+            return self.decorated.status
+        self.failures += 1
+        if self.failures >= self.attempts or self._reason.get() in self.give_up_on:
+            return Status.FAILURE
+        self._record_attempt()
+        return Status.RUNNING

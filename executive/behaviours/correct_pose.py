@@ -1,0 +1,105 @@
+"""CorrectPose: correct the current grasp candidate with the target mask and lift it to a base-frame pose.
+
+UseRawGrasp is its recovery (and the ablation's only pose stage): the
+candidate as the network gave it, lifted the same way.
+"""
+from __future__ import annotations
+
+from py_trees.common import Status
+from py_trees.ports import PortInformation
+
+from executive.behaviours.base import StageBehaviour
+from hardware.types import RGBDFrame
+from perception.correction import correct_grasp
+from perception.errors import PerceptionError
+from perception.lift import lift_grasp
+from perception.types import Grasp2D, GraspPose, TargetMask
+
+_INPUTS = {
+    "frame": PortInformation(RGBDFrame),
+    "mask": PortInformation(TargetMask),
+    "candidates": PortInformation(list),
+    "candidate_index": PortInformation(int),
+}
+_OUTPUTS = {
+    "raw_grasp": PortInformation(Grasp2D, description="the candidate as the network proposed it"),
+    "grasp": PortInformation(Grasp2D, description="the grasp to execute (corrected or raw)"),
+    "grasp_pose": PortInformation(GraspPose, description="the grasp in the robot base frame"),
+}
+
+
+class _PoseStage(StageBehaviour):
+    def initialise(self) -> None:
+        index = self.get_input("candidate_index")
+        candidates = self.get_input("candidates")
+        self._raw = candidates[index] if 0 <= index < len(candidates) else None
+        if self._raw is not None:
+            self.start_work(self._pose, self._raw, self.get_input("frame"), self.get_input("mask"))
+
+    def _lift(self, grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask) -> GraspPose:
+        return lift_grasp(grasp, frame, mask=mask.mask, max_opening=self.stack.robot.gripper.max_opening)
+
+    def update(self) -> Status:
+        if self._raw is None:
+            return self.fail("candidates_exhausted", "no grasp candidate left to try")
+        if not self.work_done():
+            return Status.RUNNING
+        try:
+            outcome = self.work_result()
+        except PerceptionError as exc:
+            return self.fail(exc.reason, str(exc))
+        return self._finish(outcome)
+
+    def _write(self, grasp: Grasp2D, pose: GraspPose) -> None:
+        self._set_output("raw_grasp", self._raw)
+        self._set_output("grasp", grasp)
+        self._set_output("grasp_pose", pose)
+
+
+class CorrectPose(_PoseStage):
+    """Fails with the correction's reason when it is degenerate (no correction made), so the raw grasp can take over."""
+
+    STAGE = "correct_pose"
+    INPUT_PORTS = _INPUTS
+    OUTPUT_PORTS = _OUTPUTS
+
+    def _pose(self, raw: Grasp2D, frame: RGBDFrame, mask: TargetMask):
+        result = correct_grasp(raw, mask, self.stack.correction_params)
+        try:
+            raw_pose = self._lift(raw, frame, mask)  # for the report: where the uncorrected grasp would have gone
+        except PerceptionError:
+            raw_pose = None
+        if not result.corrected:
+            return result, None, raw_pose
+        return result, self._lift(result.grasp, frame, mask), raw_pose
+
+    def _finish(self, outcome) -> Status:
+        result, pose, raw_pose = outcome
+        cycle = self.stack.cycle
+        if cycle is not None:
+            cycle.raw_grasp, cycle.raw_pose, cycle.correction_reason = self._raw, raw_pose, result.reason
+        if pose is None:
+            return self.fail(result.reason or "correction_degenerate", f"grasp correction not applied: {result.reason}")
+        if cycle is not None:
+            cycle.corrected_grasp, cycle.corrected_pose = result.grasp, pose
+        self._write(result.grasp, pose)
+        return Status.SUCCESS
+
+
+class UseRawGrasp(_PoseStage):
+    """The candidate uncorrected, lifted to a base-frame pose."""
+
+    STAGE = "raw_pose"
+    INPUT_PORTS = _INPUTS
+    OUTPUT_PORTS = _OUTPUTS
+
+    def _pose(self, raw: Grasp2D, frame: RGBDFrame, mask: TargetMask):
+        return self._lift(raw, frame, mask)
+
+    def _finish(self, pose: GraspPose) -> Status:
+        cycle = self.stack.cycle
+        if cycle is not None:
+            cycle.raw_grasp, cycle.raw_pose = self._raw, pose
+            cycle.corrected_grasp = cycle.corrected_pose = None
+        self._write(self._raw, pose)
+        return Status.SUCCESS

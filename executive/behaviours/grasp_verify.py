@@ -1,0 +1,35 @@
+"""GraspVerify: after the lift, check from the gripper's own state that the object is still held."""
+from __future__ import annotations
+
+from py_trees.common import Status
+from py_trees.ports import PortInformation
+
+from executive.behaviours.base import StageBehaviour
+
+
+class GraspVerify(StageBehaviour):
+    """Waits ``settle_s`` of robot time (a slipping object needs a moment to fall), then asks the gripper.
+
+    Fails with ``empty_grasp`` (fingers closed on nothing) or ``grasp_slipped``
+    (no longer holding).
+    """
+
+    STAGE = "grasp_verify"
+    INPUT_PORTS = {
+        "settle_s": PortInformation(float, description="robot seconds to wait before checking", default_value=0.3),
+        "min_opening": PortInformation(float, description="m; a closer grip holds nothing", default_value=0.004),
+    }
+    OUTPUT_PORTS: dict = {}
+
+    def initialise(self) -> None:
+        self._t0 = self.stack.robot.now()
+
+    def update(self) -> Status:
+        if self.stack.robot.now() - self._t0 < self.get_input("settle_s"):
+            return Status.RUNNING
+        state = self.stack.robot.gripper.status()
+        if state.opening <= self.get_input("min_opening"):
+            return self.fail("empty_grasp", f"the fingers closed to {state.opening * 1000:.1f} mm: nothing between them")
+        if not state.holds_object:
+            return self.fail("grasp_slipped", state.reason or "the gripper no longer holds the object")
+        return Status.SUCCESS

@@ -1,0 +1,51 @@
+"""Plan: grasp pose -> pick-and-place plan (IK + Ruckig) in the worker; NextCandidate: its recovery when IK fails."""
+from __future__ import annotations
+
+from py_trees.common import Status
+from py_trees.ports import PortInformation
+
+from executive.behaviours.base import StageBehaviour
+from motion.errors import PlanningError
+from motion.planning import PickPlacePlan
+from perception.types import GraspPose
+
+
+class Plan(StageBehaviour):
+    """Plans pick, lift and place from the arm's current joints; fails with the planner's reason
+    (``unreachable``, ``no_convergence``, ``joint_limits`` ...)."""
+
+    STAGE = "plan"
+    INPUT_PORTS = {"grasp_pose": PortInformation(GraspPose)}
+    OUTPUT_PORTS = {"plan": PortInformation(PickPlacePlan, description="pick / lift / place steps")}
+
+    def initialise(self) -> None:
+        pose = self.get_input("grasp_pose")
+        q_start = self.stack.robot.arm.joint_positions()
+        self.start_work(self.stack.planner.plan, q_start, pose.T_base_grasp, pose.opening)
+
+    def update(self) -> Status:
+        if not self.work_done():
+            return Status.RUNNING
+        try:
+            plan = self.work_result()
+        except PlanningError as exc:
+            return self.fail(exc.reason, str(exc))
+        self._set_output("plan", plan)
+        return Status.SUCCESS
+
+
+class NextCandidate(StageBehaviour):
+    """Moves to the next grasp candidate; when none is left it fails, keeping the reason that exhausted them."""
+
+    STAGE = "next_candidate"
+    INPUT_PORTS = {"candidates": PortInformation(list), "index": PortInformation(int)}
+    OUTPUT_PORTS = {"next_index": PortInformation(int)}
+
+    def update(self) -> Status:
+        index = self.get_input("index") + 1
+        candidates = self.get_input("candidates")
+        if index >= len(candidates):
+            cause = self._reason_board.get()
+            return self.fail(cause or "candidates_exhausted", f"all {len(candidates)} grasp candidates failed ({cause})")
+        self._set_output("next_index", index)
+        return Status.SUCCESS

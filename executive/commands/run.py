@@ -1,0 +1,111 @@
+"""``executive run [TREE]``: run the grasp cycle of a tree file on the simulated arm, taking instructions
+from stdin (or TCP clients with ``--listen``) and writing JSON events to stdout (or ``--events FILE``).
+
+Instructions, one per line: ``click U V``, ``grasp CATEGORY``, ``cancel [ID]``,
+``stop``, ``status``, ``quit`` (or the JSON forms, see executive.instructions).
+End of input or ``quit`` lets the running and queued cycles finish, then
+exits 0 with the arm stopped. Ctrl-C / SIGTERM stops the arm and exits at
+once (130 / 143), reporting the withdrawn instructions as ``interrupted``.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+
+NAME = "run"
+HELP = "run the grasp cycle of a tree file on the simulated Jaco2, instructions from stdin or TCP"
+
+
+def _positive(text: str) -> float:
+    value = float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
+    parser.add_argument("--backend", choices=("sim",), default="sim", help="robot backend (default: sim)")
+    parser.add_argument("--scene", default="single", help="single | cluttered | stacked | a scene JSON file (default: single)")
+    parser.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
+    parser.add_argument("--listen", metavar="HOST:PORT",
+                        help="serve instructions to TCP clients (loopback unless HOST says otherwise) instead of stdin")
+    parser.add_argument("--events", type=Path, metavar="FILE", help="write the event log here instead of stdout")
+    parser.add_argument("--save-images", type=Path, metavar="DIR",
+                        help="per cycle, save the camera image with raw (red) and corrected (blue) grasps and the mask")
+    parser.add_argument("--tick-hz", type=_positive, default=30.0, help="tree ticks per second of robot time (default: 30)")
+    parser.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    parser.add_argument("--gui", action="store_true", help="show the pybullet GUI (implies nothing about pacing)")
+    parser.add_argument("--weights", type=Path, metavar="FILE",
+                        help="grasp network weights (default: the shipped perception/weights/grasp_net.pt)")
+    parser.add_argument("--detector-weights", type=Path, metavar="FILE",
+                        help="detector weights (default: the shipped perception/weights/detector.pt)")
+    parser.add_argument("--camera-size", type=int, nargs=2, metavar=("W", "H"), default=(640, 480),
+                        help="camera image size in pixels (default: 640 480)")
+
+
+def _import_pybullet_quietly() -> None:
+    """pybullet prints a build banner on stdout when imported; stdout carries only JSON events, so send it to stderr."""
+    import os
+
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        import pybullet  # noqa: F401
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def run(args: argparse.Namespace) -> int:
+    from executive.channels import TcpServer, parse_listen, start_stdin_reader
+    from executive.errors import UserError
+    from executive.events import TextSink
+    from executive.runner import Runner
+    from executive.stack import SimOptions, build_sim_stack
+    from executive.tree_loading import TREE_FILE, load_tree
+    from perception.errors import PerceptionError
+
+    tree = load_tree(args.tree or TREE_FILE)  # validated before anything is built or moves
+    listen = parse_listen(args.listen) if args.listen else None
+    if args.weights is not None and not args.weights.is_file():
+        raise UserError(f"--weights {args.weights}: no such file")
+    options = SimOptions(
+        scene=args.scene, seed=args.seed, gui=args.gui, realtime=args.realtime,
+        camera_size=tuple(args.camera_size), weights=args.weights, detector_weights=args.detector_weights,
+        image_dir=args.save_images,
+    )
+    _import_pybullet_quietly()
+    try:
+        stack = build_sim_stack(options)
+    except PerceptionError as exc:
+        raise UserError(str(exc)) from None
+    if stack.detector is None:
+        print(f"executive run: warning: {stack.detector_error}; category instructions will be rejected", file=sys.stderr)
+    stdout = TextSink(sys.stdout)
+    log = TextSink.to_file(args.events) if args.events else stdout
+    stack.events.log_sinks.append(log)
+    if args.events:  # the stdin user still sees its own acks and results
+        stack.events.replies["stdin"] = stdout
+    runner = Runner(tree, stack, tick_hz=args.tick_hz)
+    previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    server = None
+    try:
+        runner.setup()
+        if listen is not None:
+            server = TcpServer(runner, *listen).start()
+            print(f"executive run: listening on {server.address[0]}:{server.address[1]}", file=sys.stderr)
+        else:
+            start_stdin_reader(runner)
+        return runner.run()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if server is not None:
+            server.close()
+        stack.close()
+        log.close()

@@ -1,0 +1,219 @@
+"""The tick loop: instructions in, one tree tick, then ``robot.advance(1 / tick_hz)``: ticks and physics in lockstep.
+
+Each loop iteration (one tick):
+  1. handle every instruction line that arrived (acknowledge, queue, cancel, stop, ...);
+  2. tick the tree once;
+  3. let 1/tick_hz seconds of robot time pass (the simulation steps its physics;
+     a real robot's clock just runs, and ``pace`` sleeps to hold the tick rate).
+
+A ``cancel`` handled in step 1 pre-empts the cycle in step 2 of the same
+iteration (the cancel guard fails and the running stage is terminated, a
+moving arm is stopped), so the arm stops before the next physics step; a
+``stop`` also calls ``arm.stop()`` directly in step 1.
+"""
+from __future__ import annotations
+
+import queue
+import time
+from typing import Callable
+
+import py_trees
+
+from executive.instructions import GRASP_OPS, InstructionError, parse_line
+from executive.stack import Stack
+
+EXIT_OK = 0
+
+
+class Runner:
+    """Drives one tree on one stack. Thread-safe entry points: ``submit``, ``end_of_input``, ``interrupt``."""
+
+    def __init__(self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = 30.0, pace: bool = False):
+        if tick_hz <= 0:
+            raise ValueError(f"tick rate must be positive, got {tick_hz}")
+        self.tree = tree
+        self.stack = stack
+        self.dt = 1.0 / tick_hz
+        self.pace = pace
+        self.inbox: queue.Queue = queue.Queue()
+        self.closers: dict[str, Callable[[], None]] = {}  # client -> close its connection (TCP)
+        self.quitting = False
+        self.ticks = 0
+        self._interrupted: int | None = None
+        self._is_set_up = False
+
+    # -- thread-safe entry points ------------------------------------------------------------
+    def submit(self, line: str | bytes, client: str = "stdin") -> None:
+        """Hand one instruction line to the loop (from any thread)."""
+        self.inbox.put((client, line))
+
+    def end_of_input(self, client: str = "stdin") -> None:
+        """The client's input ended: for stdin this is like ``quit``."""
+        self.inbox.put((client, None))
+
+    def interrupt(self, code: int = 130) -> None:
+        """Ctrl-C / SIGTERM: stop the arm and leave the loop at the next iteration with ``code``."""
+        self._interrupted = code
+
+    # -- the loop ---------------------------------------------------------------------------------
+    def setup(self) -> None:
+        if not self._is_set_up:
+            self.tree.setup(stack=self.stack)
+            self._is_set_up = True
+
+    def step(self) -> None:
+        """One iteration: instructions, one tick, advance robot time."""
+        self.handle_inbox()
+        self.tree.tick()
+        self.ticks += 1
+        self.stack.robot.advance(self.dt)
+
+    @property
+    def finished(self) -> bool:
+        return self.quitting and self.stack.instructions.idle
+
+    def run(self) -> int:
+        """Loop until ``quit`` / end of input with no cycle left (exit 0) or an interrupt (its code)."""
+        self.setup()
+        next_tick = time.monotonic()
+        while True:
+            if self._interrupted is not None:
+                return self._shutdown(self._interrupted)
+            self.step()
+            if self.finished:
+                self.stack.robot.arm.stop()
+                return EXIT_OK
+            if self.pace:
+                next_tick += self.dt
+                delay = next_tick - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    next_tick = time.monotonic()
+
+    def run_until(self, condition: Callable[[], bool], max_ticks: int) -> bool:
+        """Step until ``condition()`` holds (True) or ``max_ticks`` pass (False); for tests and benchmarks."""
+        self.setup()
+        for _ in range(max_ticks):
+            self.step()
+            if condition():
+                return True
+        return False
+
+    def _shutdown(self, code: int) -> int:
+        self.stack.robot.arm.stop()
+        self.tree.root.stop(py_trees.common.Status.INVALID)  # terminates the running stage: workers dropped, arm halted
+        self.stack.robot.arm.stop()
+        queue_ = self.stack.instructions
+        withdrawn = ([queue_.current] if queue_.current is not None else []) + queue_.drop_pending()
+        for instruction in withdrawn:
+            self._result_without_cycle(instruction, "interrupted", "the executive was interrupted")
+        queue_.current = None
+        return code
+
+    # -- instructions -----------------------------------------------------------------------------
+    def handle_inbox(self) -> None:
+        while True:
+            try:
+                client, line = self.inbox.get_nowait()
+            except queue.Empty:
+                return
+            if line is None:
+                if client == "stdin":
+                    self.quitting = True
+                else:  # a TCP client left: its queued cycles still run, their results go to the log only
+                    self.stack.events.replies.pop(client, None)
+                    self.stack.events.subscribers.pop(client, None)
+                    self.closers.pop(client, None)
+                continue
+            self.handle_line(line, client)
+
+    def _ack(self, client: str, **fields) -> dict:
+        return self.stack.events.emit("ack", to=client, **fields)
+
+    def _reject(self, client: str, reason: str, message: str, line) -> dict:
+        text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line
+        return self._ack(client, accepted=False, reason=reason, message=message, line=text[:200].strip())
+
+    def _result_without_cycle(self, instruction, reason: str, message: str) -> None:
+        self.stack.events.emit(
+            "result", to=instruction.client, id=instruction.id, success=False, reason=reason, message=message,
+            instruction=instruction.describe(), attempts=0,
+        )
+        self.stack.instructions.finish(instruction.id)
+
+    def handle_line(self, line: str | bytes, client: str) -> None:
+        text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line
+        if not text.strip():
+            return  # a blank line is not an instruction
+        queue_ = self.stack.instructions
+        try:
+            request = parse_line(line, self.stack.image_size, self.stack.categories)
+        except InstructionError as exc:
+            self._reject(client, exc.reason, str(exc), line)
+            return
+        if request.op == "grasp" and self.stack.detector is None:
+            self._reject(client, "detector_unavailable", f"category grasps need the detector: {self.stack.detector_error}", line)
+            return
+        if request.op in GRASP_OPS:
+            ahead = len(queue_.pending) + (queue_.current is not None)
+            instruction = queue_.accept(request, client)
+            self._ack(client, accepted=True, id=instruction.id, queued=ahead, **instruction.describe())
+        elif request.op == "cancel":
+            self._cancel(request.target_id, client, line)
+        elif request.op == "stop":
+            self.stack.robot.arm.stop()
+            stopped = queue_.cancel_current("stopped")
+            dropped = queue_.drop_pending()
+            self._ack(
+                client, accepted=True, id=queue_.new_id(), op="stop",
+                cancels=[i.id for i in ([stopped] if stopped else []) + dropped],
+            )
+            for instruction in dropped:
+                self._result_without_cycle(instruction, "stopped", "withdrawn by stop before its cycle began")
+        elif request.op == "status":
+            self._ack(client, accepted=True, id=queue_.new_id(), op="status", state=self.status())
+        elif request.op == "subscribe":
+            send = self.stack.events.replies.get(client)
+            if send is None:
+                self._reject(client, "already_receives_events", "this channel already receives every event", line)
+                return
+            self.stack.events.subscribers[client] = send
+            self._ack(client, accepted=True, id=queue_.new_id(), op="subscribe")
+        elif request.op == "quit":
+            self._ack(client, accepted=True, id=queue_.new_id(), op="quit", pending=len(queue_.pending) + (queue_.current is not None))
+            if client in self.closers:
+                self.stack.events.subscribers.pop(client, None)
+                self.closers[client]()
+            else:
+                self.quitting = True
+
+    def _cancel(self, target_id: int | None, client: str, line) -> None:
+        queue_ = self.stack.instructions
+        current = queue_.current
+        if target_id is None or (current is not None and current.id == target_id):
+            if current is None:
+                self._reject(client, "nothing_to_cancel", "no grasp cycle is running", line)
+                return
+            queue_.cancel_current("cancelled")
+            self._ack(client, accepted=True, id=queue_.new_id(), op="cancel", cancels=current.id)
+            return
+        withdrawn = queue_.remove_pending(target_id)
+        if withdrawn is None:
+            self._reject(client, "unknown_id", f"no running or queued instruction has id {target_id}", line)
+            return
+        self._ack(client, accepted=True, id=queue_.new_id(), op="cancel", cancels=target_id)
+        self._result_without_cycle(withdrawn, "cancelled", "withdrawn by cancel before its cycle began")
+
+    def status(self) -> dict:
+        queue_ = self.stack.instructions
+        tip = self.tree.root.tip()
+        current = queue_.current
+        return {
+            "running": None if current is None else {"id": current.id, **current.describe()},
+            "stage": None if current is None or tip is None else tip.name.rsplit(".", 1)[-1],
+            "queued": [i.id for i in queue_.pending],
+            "robot_time": round(self.stack.robot.now(), 4),
+            "quitting": self.quitting,
+        }
+

@@ -1,0 +1,153 @@
+"""The stack: every object the tree's leaves use, handed to each behaviour's ``setup``.
+
+A tree file says *what* the cycle does; the stack says *with what*: the robot,
+the grasp network, the segmenter, the detector, the correction parameters, the
+planner, the instruction queue, the event log and one worker thread for the
+work that must not block a tick (network inference, segmentation, planning).
+"""
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from executive.events import EventLog
+from executive.instructions import InstructionQueue
+from hardware.interfaces import Robot
+
+
+@dataclass
+class CycleRecord:
+    """What one cycle did, for its result event and its image: filled in by the leaves."""
+
+    instruction_id: int
+    started: float  # robot clock, s
+    attempts: int = 0
+    frame: Any = None  # RGBDFrame of the latest perception
+    mask: Any = None  # TargetMask
+    raw_grasp: Any = None  # Grasp2D from the network, before correction
+    raw_pose: Any = None  # GraspPose of the raw grasp, when lifted
+    corrected_grasp: Any = None  # Grasp2D after correction (None: correction not used or degenerate)
+    corrected_pose: Any = None
+    correction_reason: str = ""
+    reason: str = ""  # the latest failure's reason code and message
+    message: str = ""
+    timings_ms: dict = field(default_factory=dict)  # stage -> wall ms, summed over retries
+
+    def add_time(self, stage: str, ms: float) -> None:
+        self.timings_ms[stage] = self.timings_ms.get(stage, 0.0) + ms
+
+
+@dataclass
+class Stack:
+    """The robot and the libraries the behaviours call, plus the executive's own services.
+
+    Perception and planning members are duck-typed (grasp_net.predict(frame),
+    segment(frame, prompt), detector.detect(frame), planner.plan/move_to/retreat)
+    so tests can wrap the real ones to inject faults.
+    """
+
+    robot: Robot
+    grasp_net: Any
+    segment: Callable
+    detector: Any
+    planner: Any
+    correction_params: Any
+    home: np.ndarray
+    instructions: InstructionQueue = field(default_factory=InstructionQueue)
+    events: EventLog = field(default_factory=EventLog)
+    worker: ThreadPoolExecutor = field(default_factory=lambda: ThreadPoolExecutor(1, thread_name_prefix="stage-worker"))
+    cycle: CycleRecord | None = None
+    image_dir: Path | None = None
+    categories: tuple[str, ...] = ()
+    image_size: tuple[int, int] = (640, 480)  # (width, height) of the camera image
+    detector_error: str | None = None  # why there is no detector (category instructions are then rejected)
+    sim: Any = None  # the SimWorkcell when the backend is the simulation (ground truth for tests only)
+
+    def __post_init__(self) -> None:
+        self.events.clock = self.robot.now
+
+    def close(self) -> None:
+        """Stop the worker and release the robot."""
+        self.worker.shutdown(wait=True, cancel_futures=True)
+        self.robot.shutdown()
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """How to build a simulated stack (the ``executive run`` options)."""
+
+    scene: str | Path = "single"
+    seed: int = 0
+    gui: bool = False
+    realtime: bool = False
+    camera_size: tuple[int, int] = (640, 480)
+    depth_noise: bool = True
+    weights: Path | None = None  # grasp network; None = the shipped weights
+    detector_weights: Path | None = None  # None = the shipped detector
+    image_dir: Path | None = None
+
+
+def load_grasp_net(weights: Path | None):
+    """The grasp network; PerceptionError('missing_weights', ...) when the file is absent."""
+    from perception.grasp_net import GraspNetwork
+
+    return GraspNetwork.load(weights)
+
+
+def load_detector(weights: Path | None):
+    """(detector, None), or (None, why) when its weights cannot be loaded: clicks still work without it."""
+    from perception.detector import Detector
+    from perception.errors import PerceptionError
+
+    try:
+        return Detector.load(weights), None
+    except PerceptionError as exc:
+        return None, str(exc)
+
+
+def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack:
+    """A stack on the pybullet workcell with the real perception and motion libraries.
+
+    Pass already loaded ``grasp_net`` / ``detector`` to share them between stacks (tests).
+    Without a detector, category instructions are rejected (reason ``detector_unavailable``).
+    """
+    if grasp_net is None:
+        grasp_net = load_grasp_net(options.weights)
+    detector_error = None
+    if detector is None:
+        detector, detector_error = load_detector(options.detector_weights)
+
+    from hardware.robot_description import load_description
+    from hardware.sim import SimWorkcell
+    from motion.planning import PickAndPlacePlanner
+    from perception.correction import CorrectionParams
+    from perception.detector import CATEGORIES
+    from perception.segmentation import segment
+    planner = PickAndPlacePlanner()
+    sim = SimWorkcell(
+        scene=options.scene,
+        seed=options.seed,
+        gui=options.gui,
+        realtime=options.realtime,
+        depth_noise=options.depth_noise,
+        camera_size=options.camera_size,
+    )
+    stack = Stack(
+        robot=sim.robot,
+        grasp_net=grasp_net,
+        segment=segment,
+        detector=detector,
+        planner=planner,
+        correction_params=CorrectionParams(),
+        home=np.asarray(load_description().home, dtype=float),
+        image_dir=options.image_dir,
+        categories=tuple(CATEGORIES),
+        sim=sim,
+        image_size=tuple(options.camera_size),
+        detector_error=detector_error,
+    )
+    return stack

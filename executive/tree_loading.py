@@ -1,0 +1,299 @@
+"""Load a BehaviorTree.CPP v4 tree file with py_trees' own XML parser, after validating it.
+
+py_trees' parser reports XML syntax errors with a line, but its semantic
+errors (an unknown tag, a bad value, a missing subtree) carry none, and some
+mistakes pass silently (an unknown attribute becomes a constructor argument,
+an unconvertible decorator argument only logs a warning). ``load_tree`` first
+walks the file itself, keeping line numbers, and raises ``UserError`` with
+``FILE:LINE: what is wrong`` for: XML syntax, unknown node type, unknown port
+or attribute, missing required port, a value of the wrong type, a missing
+subtree, a wrong number of children. Only a file that passes is handed to the
+parser, so nothing moves before the whole tree is known to be well formed.
+"""
+from __future__ import annotations
+
+import difflib
+import inspect
+import typing
+import xml.parsers.expat
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import py_trees
+from py_trees.parsers import behaviour_tree_xml as bt_xml
+from py_trees.ports_utils import collect_type_hints, convert_str_to_type
+
+from executive.errors import UserError
+
+COMPOSITE_ATTRIBUTES = {"name", "memory", "policy"}
+PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
+NON_CONFIG_PARAMETERS = {"self", "name", "child", "children", "behaviour_class_name", "args", "kwargs"}
+TREE_FILE = Path(__file__).resolve().parent.parent / "trees" / "grasp_cycle.xml"
+
+
+@dataclass
+class Element:
+    """An XML element with the file and line it came from."""
+
+    tag: str
+    attrib: dict
+    line: int
+    file: Path
+    children: list = field(default_factory=list)
+
+
+def _error(element: Element | None, file: Path, message: str) -> UserError:
+    where = f"{element.file}:{element.line}" if element is not None else str(file)
+    return UserError(f"{where}: {message}")
+
+
+def read_elements(path: Path) -> Element:
+    """Parse an XML file into Elements with line numbers; a syntax error names its line and column."""
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UserError(f"{path}: cannot read tree file ({exc.strerror}); pass an existing BehaviorTree.CPP XML file") from None
+    parser = xml.parsers.expat.ParserCreate()
+    open_elements: list[Element] = []
+    roots: list[Element] = []
+
+    def start(tag: str, attrib: dict) -> None:
+        element = Element(tag, dict(attrib), parser.CurrentLineNumber, path)
+        (open_elements[-1].children if open_elements else roots).append(element)
+        open_elements.append(element)
+
+    parser.StartElementHandler = start
+    parser.EndElementHandler = lambda tag: open_elements.pop()
+    try:
+        parser.Parse(data, True)
+    except xml.parsers.expat.ExpatError as exc:
+        raise UserError(
+            f"{path}:{exc.lineno}: XML syntax error at column {exc.offset + 1}: {xml.parsers.expat.ErrorString(exc.code)}"
+        ) from None
+    return roots[0]
+
+
+def _suggest(name: str, known) -> str:
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _type_hints(cls) -> dict:
+    """Resolved constructor type hints along the MRO (string annotations evaluated), most derived first."""
+    hints: dict = {}
+    for klass in cls.__mro__:
+        if klass is object or "__init__" not in vars(klass):
+            continue
+        try:
+            resolved = typing.get_type_hints(klass.__init__)
+        except Exception:  # an unresolvable annotation: fall back to what py_trees reads
+            resolved = collect_type_hints(klass)
+        for pname, hint in resolved.items():
+            hints.setdefault(pname, hint)
+    return hints
+
+
+def _config_parameters(cls) -> dict[str, inspect.Parameter]:
+    """Constructor parameters a tree file may set as attributes (plain configuration)."""
+    parameters = {}
+    for klass in cls.__mro__:
+        if klass is object or "__init__" not in vars(klass):
+            continue
+        for pname, param in inspect.signature(klass.__init__).parameters.items():
+            if pname in NON_CONFIG_PARAMETERS or param.kind in (param.VAR_KEYWORD, param.VAR_POSITIONAL):
+                continue
+            parameters.setdefault(pname, param)
+    return parameters
+
+
+def _is_key(element: Element, attribute: str, value: str) -> bool:
+    try:
+        return bool(bt_xml.is_key(value))
+    except ValueError:
+        raise _error(element, element.file, f"{element.tag}: {attribute}={value!r} is not a valid key (write {{key}})") from None
+
+
+def _check_value(element: Element, attribute: str, value: str, data_type, what: str) -> None:
+    if data_type is None or data_type is str:
+        return
+    try:
+        ok, _ = convert_str_to_type(value, data_type)
+    except Exception:  # the converters raise ValueError, TypeError, ImportError ... for a bad value
+        ok = False
+    if not ok:
+        type_name = getattr(data_type, "__name__", str(data_type))
+        raise _error(element, element.file, f"{element.tag}: {what} '{attribute}' expects {type_name}, got {value!r}")
+
+
+def _check_config(element: Element, cls, attributes: dict) -> None:
+    """Constructor arguments: known, of the hinted type, required ones present."""
+    parameters = _config_parameters(cls)
+    hints = _type_hints(cls)
+    for attribute, value in attributes.items():
+        if attribute not in parameters:
+            known = ", ".join(sorted(parameters)) or "none"
+            raise _error(
+                element, element.file,
+                f"{element.tag}: unknown attribute '{attribute}'{_suggest(attribute, parameters)}; its attributes: {known}",
+            )
+        if _is_key(element, attribute, value):
+            raise _error(element, element.file, f"{element.tag}: attribute '{attribute}' takes a value, not a blackboard key")
+        _check_value(element, attribute, value, hints.get(attribute), "attribute")
+    for pname, param in parameters.items():
+        if param.default is inspect.Parameter.empty and pname not in attributes:
+            raise _error(element, element.file, f"{element.tag}: missing required attribute '{pname}'")
+
+
+def _check_ports_node(element: Element, cls) -> None:
+    inputs, outputs = cls.input_ports(), cls.output_ports()
+    parameters = _config_parameters(cls)
+    config = {}
+    for attribute, value in element.attrib.items():
+        if attribute == "name":
+            continue
+        if attribute in inputs:
+            if not _is_key(element, attribute, value):
+                _check_value(element, attribute, value, inputs[attribute].data_type, "input port")
+        elif attribute in outputs:
+            if not _is_key(element, attribute, value):
+                raise _error(
+                    element, element.file,
+                    f"{element.tag}: output port '{attribute}' must name a blackboard key, like {attribute}=\"{{{attribute}}}\"",
+                )
+        elif attribute in parameters:
+            config[attribute] = value
+        else:
+            ports = ", ".join(sorted([*inputs, *outputs, *parameters])) or "none"
+            raise _error(
+                element, element.file,
+                f"{element.tag}: unknown port '{attribute}'{_suggest(attribute, [*inputs, *outputs, *parameters])}; "
+                f"its ports: {ports}",
+            )
+    for port, info in inputs.items():
+        if info.required and not info.has_default and port not in element.attrib:
+            raise _error(element, element.file, f"{element.tag}: missing required input port '{port}'")
+    _check_config(element, cls, config)
+    is_decorator = issubclass(cls, py_trees.decorators.Decorator)
+    is_composite = issubclass(cls, py_trees.composites.Composite)
+    if is_decorator and len(element.children) != 1:
+        raise _error(element, element.file, f"{element.tag}: a decorator needs exactly one child, has {len(element.children)}")
+    if is_composite and not element.children:
+        raise _error(element, element.file, f"{element.tag}: a control node needs children")
+    if cls.__name__ == "RecoveryNode" and len(element.children) != 2:
+        raise _error(element, element.file, f"RecoveryNode needs two children (task, recovery), has {len(element.children)}")
+    if not (is_decorator or is_composite) and element.children:
+        raise _error(element, element.file, f"{element.tag}: a leaf cannot have children")
+
+
+class _Validator:
+    def __init__(self, path: Path, registry: dict):
+        self.path = path
+        self.registry = registry
+        self.trees: dict[str, Element] = {}
+        root = read_elements(path)
+        if root.tag != "root":
+            raise _error(root, path, f"the top element must be <root BTCPP_format=\"4\">, not <{root.tag}>")
+        self.root = root
+        self._collect(root, seen={path.resolve()})
+
+    def _collect(self, root: Element, seen: set) -> None:
+        for child in root.children:
+            tag = child.tag.lower()
+            if tag == "behaviortree":
+                tree_id = child.attrib.get("ID")
+                if not tree_id:
+                    raise _error(child, child.file, "<BehaviorTree> needs an ID attribute")
+                if tree_id in self.trees:
+                    other = self.trees[tree_id]
+                    raise _error(child, child.file, f"BehaviorTree ID '{tree_id}' is defined twice (also {other.file}:{other.line})")
+                self.trees[tree_id] = child
+            elif tag in ("include", "import"):
+                src = child.attrib.get("src") or child.attrib.get("file")
+                if not src:
+                    raise _error(child, child.file, f"<{child.tag}> needs a file=\"...\" attribute")
+                target = (child.file.parent / src).resolve()
+                if not target.is_file():
+                    raise _error(child, child.file, f"included file {src!r} not found (looked for {target})")
+                if target not in seen:
+                    seen.add(target)
+                    included = read_elements(target)
+                    self._collect(included, seen)
+
+    def main_tree_id(self) -> str:
+        main = self.root.attrib.get("main_tree_to_execute")
+        if main is None:
+            if len(self.trees) != 1:
+                raise _error(self.root, self.path, "several BehaviorTrees: say which runs with main_tree_to_execute=\"ID\"")
+            return next(iter(self.trees))
+        if main not in self.trees:
+            raise _error(self.root, self.path, f"main_tree_to_execute '{main}' is not a BehaviorTree in the file{_suggest(main, self.trees)}")
+        return main
+
+    def check(self) -> str:
+        main = self.main_tree_id()
+        self._check_tree(main, trail=())
+        return main
+
+    def _check_tree(self, tree_id: str, trail: tuple) -> None:
+        if tree_id in trail:
+            raise _error(self.trees[tree_id], self.path, f"subtree '{tree_id}' includes itself ({' -> '.join(trail + (tree_id,))})")
+        tree = self.trees[tree_id]
+        if len(tree.children) != 1:
+            raise _error(tree, tree.file, f"BehaviorTree '{tree_id}' must have exactly one root node, has {len(tree.children)}")
+        self._check(tree.children[0], trail + (tree_id,))
+
+    def _check(self, element: Element, trail: tuple) -> None:
+        tag = element.tag.lower()
+        if element.tag in self.registry:
+            _check_ports_node(element, self.registry[element.tag])
+        elif tag in bt_xml.COMPOSITE_NODES_TAGS:
+            self._check_composite(element)
+        elif tag in bt_xml.DECORATOR_NODES:
+            if len(element.children) != 1:
+                raise _error(element, element.file, f"{element.tag}: a decorator needs exactly one child, has {len(element.children)}")
+            _check_config(element, bt_xml.DECORATOR_NODES[tag], {k: v for k, v in element.attrib.items() if k != "name"})
+        elif tag in ("subtree", "subtreeplus"):
+            subtree_id = element.attrib.get("ID")
+            if subtree_id not in self.trees:
+                raise _error(
+                    element, element.file,
+                    f"missing subtree '{subtree_id}'{_suggest(subtree_id or '', self.trees)}; defined: {', '.join(sorted(self.trees))}",
+                )
+            self._check_tree(subtree_id, trail)
+            return
+        else:
+            known = sorted([*self.registry, "Sequence", "Fallback", "Selector", "Parallel", "SubTree",
+                            *(cls.__name__ for cls in bt_xml.DECORATOR_NODES.values())])
+            raise _error(element, element.file, f"unknown node type '{element.tag}'{_suggest(element.tag, known)}")
+        for child in element.children:
+            self._check(child, trail)
+
+    def _check_composite(self, element: Element) -> None:
+        for attribute, value in element.attrib.items():
+            if attribute not in COMPOSITE_ATTRIBUTES or (attribute == "policy" and element.tag.lower() != "parallel"):
+                raise _error(element, element.file, f"{element.tag}: unknown attribute '{attribute}'")
+            if attribute == "memory" and value.lower() not in ("true", "false"):
+                raise _error(element, element.file, f"{element.tag}: memory expects true or false, got {value!r}")
+            if attribute == "policy" and value not in PARALLEL_POLICIES:
+                raise _error(element, element.file, f"Parallel: policy expects one of {', '.join(PARALLEL_POLICIES)}, got {value!r}")
+        if not element.children:
+            raise _error(element, element.file, f"{element.tag}: a control node needs children")
+
+
+def validate_tree_file(path: Path, registry: dict) -> str:
+    """Check the file against the registry; return the main tree's ID or raise UserError (FILE:LINE: problem)."""
+    return _Validator(Path(path), registry).check()
+
+
+def load_tree(path: Path | str | None = None, registry: dict | None = None) -> py_trees.trees.BehaviourTree:
+    """Validate, then build the tree with py_trees' XML parser; the blackboard starts empty."""
+    if registry is None:
+        from executive.behaviours import REGISTRY as registry
+    path = Path(path) if path is not None else TREE_FILE
+    main = validate_tree_file(path, registry)
+    py_trees.blackboard.Blackboard.clear()
+    try:
+        root = bt_xml.parse_behaviour_tree_xml(str(path), main_tree_id=main, node_registry=registry)
+    except (ValueError, TypeError, KeyError, NotImplementedError, AssertionError, bt_xml.XMLParserError) as exc:
+        raise UserError(f"{path}: {exc}") from None
+    return py_trees.trees.BehaviourTree(root)
