@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
                          finetune_epochs=args.finetune_epochs, finetune_limit=args.finetune_limit)
     finetune = TrainConfig(lr=args.lr, threads=args.threads, seed=args.seed, warmup_epochs=0.5)
     out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")
     if log_file.exists():
         log_file.unlink()

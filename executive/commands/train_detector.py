@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
     net_config = DetectorConfig(input_size=args.input_size)
     model = DetectorNet(net_config)
     train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
+    out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")
     if not args.resume and log_file.exists():
         log_file.unlink()
