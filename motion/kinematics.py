@@ -18,9 +18,11 @@ TCP frame has x = approach, y = closing; :func:`tcp_from_grasp` converts.
 """
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pinocchio as pin
 
@@ -117,6 +119,9 @@ class ArmKinematics:
         if self._joint_ids != list(range(1, 7)):
             raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: arm joints are not the model's serial chain 1..6")
         self._idx_q = np.array([self.model.joints[j].idx_q for j in self._joint_ids])
+        self._q_revolute = self._idx_q[~self._continuous]
+        self._q_cos = self._idx_q[self._continuous]
+        self._q_sin = self._q_cos + 1
 
         ee_id = self.model.getFrameId(self.description.end_effector_frame)
         ee = self.model.frames[ee_id]
@@ -134,6 +139,9 @@ class ArmKinematics:
         self.limits = self._read_limits(urdf)
         self.home = np.array(self.description.home, dtype=float)
         self._check_home()
+        # Clip bounds for the solver: continuous joints are free while iterating and unwrapped afterwards.
+        self._clip_lower = np.where(self._continuous, -np.inf, self.limits.lower)
+        self._clip_upper = np.where(self._continuous, np.inf, self.limits.upper)
         # Joint placements and frame placements as plain arrays, for batched forward kinematics.
         self._joint_placements = np.stack([self.model.jointPlacements[j].homogeneous for j in self._joint_ids])
         shoulder = self.model.jointPlacements[self._joint_ids[0]].translation
@@ -173,14 +181,14 @@ class ArmKinematics:
         q = np.asarray(q, dtype=float)
         return bool(np.all(q >= self.limits.lower - tolerance) and np.all(q <= self.limits.upper + tolerance))
 
-    def pin_q(self, q6: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration (nq = 9) of 6 joint angles."""
+    def pin_q(self, q6: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Pinocchio configuration (nq = 9) of 6 joint angles (written into ``out`` when given)."""
         q6 = np.asarray(q6, dtype=float)
-        q = np.empty(self.model.nq)
+        q = np.empty(self.model.nq) if out is None else out
         cont = self._continuous
-        q[self._idx_q[~cont]] = q6[~cont]
-        q[self._idx_q[cont]] = np.cos(q6[cont])
-        q[self._idx_q[cont] + 1] = np.sin(q6[cont])
+        q[self._q_revolute] = q6[~cont]
+        q[self._q_cos] = np.cos(q6[cont])
+        q[self._q_sin] = np.sin(q6[cont])
         return q
 
     def angles(self, q_pin: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
@@ -235,21 +243,21 @@ class ArmKinematics:
             f = self.model.frames[self.model.getFrameId(name)]
             joints.append(f.parentJoint)
             placements.append(f.placement.homogeneous)
-        c, s = np.cos(qs), np.sin(qs)
-        rot = np.zeros((n, 6, 4, 4))
-        rot[:, :, 0, 0] = c
-        rot[:, :, 0, 1] = -s
-        rot[:, :, 1, 0] = s
-        rot[:, :, 1, 1] = c
-        rot[:, :, 2, 2] = 1.0
-        rot[:, :, 3, 3] = 1.0
-        local = self._joint_placements[None] @ rot  # (n, 6, 4, 4): parent joint -> this joint
-        world = [np.broadcast_to(np.eye(4), (n, 4, 4))]
-        for i in range(6):
+        c, s = np.cos(qs)[:, :, None], np.sin(qs)[:, :, None]
+        # M_joint @ Rz(q): only the first two columns of the placement change.
+        M = self._joint_placements
+        local = np.broadcast_to(M, (n, 6, 4, 4)).copy()
+        local[..., 0] = M[None, :, :, 0] * c + M[None, :, :, 1] * s
+        local[..., 1] = M[None, :, :, 1] * c - M[None, :, :, 0] * s
+        world = [None, local[:, 0]]
+        for i in range(1, 6):
             world.append(world[-1] @ local[:, i])
         out = np.empty((n, len(frames), 3))
-        for k, (jid, M) in enumerate(zip(joints, placements)):
-            out[:, k] = world[jid][:, :3, :3] @ M[:3, 3] + world[jid][:, :3, 3]
+        for k, (jid, P) in enumerate(zip(joints, placements)):
+            if jid == 0:
+                out[:, k] = P[:3, 3]
+            else:
+                out[:, k] = world[jid][:, :3, :3] @ P[:3, 3] + world[jid][:, :3, 3]
         return out
 
     # ------------------------------------------------------------------ inverse kinematics
@@ -257,31 +265,34 @@ class ArmKinematics:
         """Damped least squares on the local SE(3) log error, one seed."""
         st = self.settings
         model, data, tcp = self.model, self.data, self.tcp_frame
-        lo, hi = self.limits.lower, self.limits.upper
-        revolute = ~self._continuous
+        lo, hi = self._clip_lower, self._clip_upper
         theta = np.array(theta0, dtype=float, copy=True)
         if clip:
-            theta[revolute] = np.clip(theta[revolute], lo[revolute], hi[revolute])
+            np.minimum(np.maximum(theta, lo, out=theta), hi, out=theta)
         damping = st.damping * np.eye(6)
-        err_norm = np.inf
+        tolerance2 = st.tolerance**2
+        max_step2 = st.max_step**2
+        q = np.empty(model.nq)
+        err2 = np.inf
         for it in range(st.max_iterations):
-            q = self.pin_q(theta)
+            self.pin_q(theta, out=q)
             pin.forwardKinematics(model, data, q)
             dM = pin.updateFramePlacement(model, data, tcp).actInv(target)
             err = pin.log6(dM).vector
-            err_norm = float(np.linalg.norm(err))
-            if err_norm < st.tolerance:
-                return True, theta, it, err_norm
-            J = pin.computeFrameJacobian(model, data, q, tcp, pin.ReferenceFrame.LOCAL)
-            J = -pin.Jlog6(dM.inverse()) @ J
-            step = -J.T @ np.linalg.solve(J @ J.T + damping, err)
-            norm = np.linalg.norm(step)
-            if norm > st.max_step:
-                step *= st.max_step / norm
+            err2 = float(err @ err)
+            if err2 < tolerance2:
+                return True, theta, it, math.sqrt(err2)
+            # d(log error)/dq = -Jlog6 * J_local; the signs cancel in the step below.
+            B = pin.Jlog6(dM.inverse()) @ pin.computeFrameJacobian(model, data, q, tcp, pin.ReferenceFrame.LOCAL)
+            # OpenCV's 6x6 LU: numpy.linalg.solve spends ~9 us in its Python wrapper, and IK runs it thousands of times per plan.
+            step = B.T @ cv2.solve(B @ B.T + damping, err.reshape(6, 1), flags=cv2.DECOMP_LU)[1].ravel()
+            norm2 = float(step @ step)
+            if norm2 > max_step2:
+                step *= st.max_step / math.sqrt(norm2)
             theta += step
             if clip:
-                theta[revolute] = np.clip(theta[revolute], lo[revolute], hi[revolute])
-        return False, theta, st.max_iterations, err_norm
+                np.minimum(np.maximum(theta, lo, out=theta), hi, out=theta)
+        return False, theta, st.max_iterations, math.sqrt(err2)
 
     def ik(self, T_base_tcp_target: np.ndarray, q_seed: np.ndarray) -> IKResult:
         """Joint angles that put the TCP frame at ``T_base_tcp_target``.
@@ -313,6 +324,18 @@ class ArmKinematics:
         if ok:
             return IKResult(False, self.unwrap(theta, q_seed), "joint_limits", total, best[0])
         return IKResult(False, self.unwrap(best[1], q_seed), "no_convergence", total, best[0])
+
+    def ik_near(self, T_base_tcp_target: np.ndarray, q_seed: np.ndarray) -> IKResult:
+        """IK from ``q_seed`` alone, no restarts: for dense knots along a path, where a restart could jump to another branch."""
+        target = pin.SE3(np.asarray(T_base_tcp_target, dtype=float))
+        q_seed = np.asarray(q_seed, dtype=float)
+        ok, theta, its, err = self._solve(target, q_seed, clip=True)
+        if ok:
+            # Small steps from a near seed stay on the seed's turn: unwrap only when a joint left its range.
+            inside = np.all(np.abs(theta[self._continuous]) <= self.limits.upper[self._continuous])
+            return IKResult(True, theta if inside else self.unwrap(theta, q_seed), "", its, err)
+        free, _, more, _ = self._solve(target, q_seed, clip=False)
+        return IKResult(False, self.unwrap(theta, q_seed), "joint_limits" if free else "no_convergence", its + more, err)
 
     def ik_grasp(self, T_base_grasp: np.ndarray, q_seed: np.ndarray) -> tuple[IKResult, np.ndarray]:
         """IK for a grasp pose trying it and its closing-axis twin (yaw + pi), the one nearer the current wrist first.
