@@ -1,0 +1,177 @@
+"""Perception latency benchmark: pre-processing, network, selection, correction, lift per frame.
+
+``run(frames=50)`` times every step on frames of the simulated workcell
+(``hardware.sim.SimWorkcell``, scene "single", ground-truth mask of the object)
+when the simulation is installed, otherwise on a synthetic top-down frame of
+a box on a textured table seen by the workcell camera of ``jaco2.toml``
+(``synthetic_box_scene``). Latency does not depend on the weights: with the
+shipped weights missing the benchmark uses a randomly initialised network of
+the same architecture and says so in its output.
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hardware.types import RGBDFrame
+
+STEPS = ("preprocess", "network", "postprocess", "selection", "correction", "lift")
+
+
+def workcell_camera(width: int | None = None, height: int | None = None) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    """(K, T_base_camera, (H, W)) of the top-down camera described in jaco2.toml (OpenCV optical frame)."""
+    from hardware.robot_description import load_description
+
+    cam = load_description().config["camera"]
+    w, h = int(width or cam["width"]), int(height or cam["height"])
+    f = (h / 2) / math.tan(math.radians(cam["vertical_fov_deg"]) / 2)
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1]])
+    eye, target, up = (np.asarray(cam[k], dtype=float) for k in ("position", "look_at", "up"))
+    z = (target - eye) / np.linalg.norm(target - eye)
+    x = np.cross(z, -up)  # image "up" is -y of the optical frame
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, eye
+    return K, T, (h, w)
+
+
+def synthetic_box_scene(seed: int = 0, size=(0.06, 0.035, 0.05), yaw: float = 0.5, centre_xy=(0.02, -0.44),
+                        depth_noise: bool = True) -> tuple[RGBDFrame, np.ndarray]:
+    """A box on a checkered table seen by the workcell camera, and the box's image mask (top face).
+
+    Ray-cast: every pixel whose ray meets the box's top face sees the box,
+    every other pixel the table plane z = 0. Depth gets the camera's seeded
+    noise (sigma growing with distance squared) and holes.
+    """
+    from hardware.robot_description import load_description
+
+    cam = load_description().config["camera"]
+    rng = np.random.default_rng(seed)
+    K, T, (h, w) = workcell_camera()
+    us, vs = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    rays_cam = np.stack([(us - K[0, 2]) / K[0, 0], (vs - K[1, 2]) / K[1, 1], np.ones_like(us)], axis=-1)
+    rays = rays_cam @ T[:3, :3].T
+    eye = T[:3, 3]
+
+    def hit_plane(z_plane: float) -> tuple[np.ndarray, np.ndarray]:
+        t = (z_plane - eye[2]) / rays[..., 2]
+        return t, eye + rays * t[..., None]
+
+    t_table, p_table = hit_plane(0.0)
+    t_top, p_top = hit_plane(size[2])
+    c, s = math.cos(yaw), math.sin(yaw)
+    local = p_top[..., :2] - np.asarray(centre_xy)
+    along, across = local[..., 0] * c + local[..., 1] * s, -local[..., 0] * s + local[..., 1] * c
+    box = (np.abs(along) <= size[0] / 2) & (np.abs(across) <= size[1] / 2)
+
+    t = np.where(box, t_top, t_table)  # ray parameter = depth along the optical axis (rays have z_cam = 1)
+    depth = t.astype(np.float32)
+    checker = ((np.floor(p_table[..., 0] / 0.05) + np.floor(p_table[..., 1] / 0.05)) % 2).astype(np.float32)
+    rgb = np.empty((h, w, 3), dtype=np.float32)
+    rgb[...] = (150 + 40 * checker)[..., None] * np.array([1.0, 0.95, 0.85])
+    rgb[box] = [200, 60, 40]
+    rgb += rng.normal(0, 4, rgb.shape)
+    if depth_noise:
+        sigma = cam.get("depth_noise_sigma_at_1m", 0.002) * depth ** 2
+        depth = (depth + rng.normal(0, 1, depth.shape) * sigma).astype(np.float32)
+        holes = rng.random(depth.shape) < cam.get("depth_hole_fraction", 0.002)
+        depth[holes] = 0.0
+    frame = RGBDFrame(np.clip(rgb, 0, 255).astype(np.uint8), depth, K, T, 0.0)
+    return frame, box
+
+
+def _sim_frames(frames: int, seed: int):
+    """(frame, mask) pairs from the pybullet workcell, or None when hardware.sim is not available."""
+    try:
+        from hardware.sim import SimWorkcell
+    except ImportError:
+        return None
+    out = []
+    with SimWorkcell(scene="single", seed=seed) as cell:
+        target = cell.objects[0]
+        for _ in range(frames):
+            frame = cell.robot.camera.capture()
+            if frame is not None:
+                out.append((frame, cell.segmentation() == target.id))
+            cell.robot.advance(1.0 / 30)
+    return out
+
+
+def _figures(samples: list[float]) -> dict[str, float]:
+    a = np.asarray(samples) * 1000.0
+    return {"median_ms": round(float(np.median(a)), 2), "p90_ms": round(float(np.percentile(a, 90)), 2)}
+
+
+def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, channels_last: bool = True,
+        num_threads: int | None = None, seed: int = 0, source: str = "auto") -> dict:
+    """Median and p90 ms per step over ``frames`` frames, plus totals and what was measured.
+
+    source: "auto" (simulation if available, else synthetic), "sim" or "synthetic".
+    """
+    import torch
+
+    from perception.correction import CorrectionParams, correct_grasp
+    from perception.errors import PerceptionError
+    from perception.grasp_net import GraspNetwork
+    from perception.lift import lift_grasp, pixels_for_distance
+    from perception.postprocess import maps_to_camera, postprocess_net_output
+    from perception.preprocess import preprocess
+    from perception.selection import select_grasps
+
+    try:
+        net = GraspNetwork.load(weights, num_threads=num_threads, fold=fold, channels_last=channels_last)
+        weights_note = net.source
+    except PerceptionError as exc:
+        if exc.reason != "missing_weights":
+            raise
+        net = GraspNetwork.untrained(16, seed=seed, num_threads=num_threads, fold=fold, channels_last=channels_last)
+        weights_note = f"random init, latency only: {exc}"
+
+    scenes = None if source == "synthetic" else _sim_frames(frames, seed)
+    if scenes is None:
+        if source == "sim":
+            raise PerceptionError("no_simulation", "hardware.sim is not available: use source='synthetic'")
+        scenes = [synthetic_box_scene(seed + i) for i in range(frames)]
+        scene_note = "synthetic box on a table (hardware.sim not available)"
+    else:
+        scene_note = "hardware.sim SimWorkcell scene 'single', ground-truth mask"
+
+    def one_frame(frame: RGBDFrame, mask: np.ndarray) -> list[float]:
+        stamps = [time.perf_counter()]
+        crop = net.default_crop(frame)
+        x = preprocess(frame.rgb, frame.depth, crop)
+        stamps.append(time.perf_counter())
+        raw = net.infer(x)
+        stamps.append(time.perf_counter())
+        maps = maps_to_camera(postprocess_net_output(raw, net.postprocess_params), crop)
+        stamps.append(time.perf_counter())
+        grasps = select_grasps(maps, mask, k=5)
+        stamps.append(time.perf_counter())
+        params = CorrectionParams(max_width_px=pixels_for_distance(frame, grasps[0].center, 0.12, mask))
+        result = correct_grasp(grasps[0], mask, params)
+        stamps.append(time.perf_counter())
+        lift_grasp(result.grasp, frame, mask)
+        stamps.append(time.perf_counter())
+        return list(np.diff(stamps))
+
+    one_frame(*scenes[0])  # warm-up: one-off allocations and thread start-up are not per-frame latency
+    times: dict[str, list[float]] = {k: [] for k in (*STEPS, "total", "network_selection_correction")}
+    for frame, mask in scenes:
+        steps = dict(zip(STEPS, one_frame(frame, mask)))
+        for name, dt in steps.items():
+            times[name].append(dt)
+        times["total"].append(sum(steps.values()))
+        times["network_selection_correction"].append(steps["network"] + steps["selection"] + steps["correction"])
+    return {
+        "frames": len(scenes),
+        "scene": scene_note,
+        "weights": weights_note,
+        "fold_batchnorm": fold,
+        "channels_last": channels_last,
+        "threads": torch.get_num_threads(),
+        **{name: _figures(samples) for name, samples in times.items() if samples},
+    }

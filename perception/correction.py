@@ -1,0 +1,189 @@
+"""Geometry-based grasp correction: the seed paper's Algorithm 1 on the target mask.
+
+Given a predicted grasp (centre, angle, width px) and the target's mask:
+
+1. crop the mask by the grasp rectangle (below);
+2. centre := centroid of the cropped mask (image moments m10/m00, m01/m00);
+3. angle := the axis of the crop's minimum-area rectangle nearest the
+   predicted angle, unless it differs from the prediction by more than
+   ``angle_threshold_deg`` (then the predicted angle stays);
+4. width := distance between the two points where the grasp axis (through the
+   new centre, at the new angle) crosses the convex hull of the crop's
+   contour, plus the margin ``margin_px``, bounded by ``max_width_px``.
+
+The crop is the grasp rectangle centred on the predicted centre at the
+predicted angle, sized so that the geometry can actually correct it:
+
+- across the grasp axis it spans ``jaw_ratio`` x predicted width (default 1.0,
+  at least ``min_jaw_px``). With GR-ConvNet's jaw convention (0.5) the crop is
+  usually narrower than the object is wide; the cropped piece is then a
+  parallelogram whose minimum-area rectangle follows the crop's own cut edges
+  (area J(W/cos d + J tan d) < W(J/cos d + W tan d) when J < W), so step 3
+  would hand back the predicted angle and never correct it;
+- along the axis it spans ``max(max_width_px, predicted width)``: a rectangle
+  only as long as the predicted opening would cut the object wherever the
+  network under-estimated the width, and step 4 could never widen a
+  too-narrow grasp; what lies beyond the gripper's reach cannot be grasped.
+
+Why 30 degrees: the two axes of a rectangle are 90 degrees apart, so the
+nearest one is always within 45 degrees of the prediction; near 45 degrees the
+crop is close to square and which side is "long" flips with a few pixels of
+mask noise. 30 degrees keeps every correction inside the tolerance of the
+rectangle metric (so a prediction the metric accepts by angle is never turned
+into a different grasp) and rejects the unstable 30-45 degree band.
+
+Degenerate cases (empty crop, a sliver, an axis that misses the hull, a bad
+mask) return the raw grasp with ``corrected=False`` and a reason; the
+function never raises.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.postprocess import wrap_angle
+from perception.types import Grasp2D, TargetMask
+
+# Boundary pixel centres lie on average half a pixel inside the object's edge, on each side.
+PIXEL_EXTENT_PX = 1.0
+
+
+@dataclass(frozen=True)
+class CorrectionParams:
+    """Parameters of Algorithm 1 (pixels of the image the grasp and mask live in).
+
+    angle_threshold_deg: largest accepted change of angle (see module docstring).
+    margin_px: delta added to the hull width; the paper uses 25 px for Cornell
+        and 5 px for Jacquard annotations (25 px is about 3 cm in the workcell camera).
+    max_width_px: upper bound of the corrected width and the crop's length along
+        the grasp axis: the gripper's maximum opening in pixels at the object
+        (see perception.lift.pixels_for_distance).
+    jaw_ratio, min_jaw_px: crop extent across the grasp axis = max(jaw_ratio * width, min_jaw_px).
+    min_area_px: crops with fewer mask pixels are slivers, not objects.
+    """
+
+    angle_threshold_deg: float = 30.0
+    margin_px: float = 25.0
+    max_width_px: float = 150.0
+    jaw_ratio: float = 1.0
+    min_jaw_px: float = 10.0
+    min_area_px: int = 20
+
+
+@dataclass(frozen=True)
+class CorrectionResult:
+    """The grasp to use, whether Algorithm 1 changed it, and why.
+
+    reason: "corrected" (centre, angle and width from the mask), "angle_kept"
+    (centre and width corrected, the rectangle's angle was beyond the threshold),
+    or why the raw grasp is returned: "empty_crop", "sliver",
+    "axis_misses_hull", "bad_mask", "bad_grasp".
+    """
+
+    grasp: Grasp2D
+    corrected: bool
+    reason: str
+    raw: Grasp2D
+    width_clipped: bool = False
+    crop_touches_border: bool = False
+
+
+def _angle_difference(a: float, b: float) -> float:
+    """|a - b| modulo pi, in [0, pi/2]."""
+    return abs((a - b + math.pi / 2) % math.pi - math.pi / 2)
+
+
+def _crop_polygon(grasp: Grasp2D, params: CorrectionParams) -> np.ndarray:
+    length = max(params.max_width_px, grasp.width)
+    jaw = max(params.jaw_ratio * grasp.width, params.min_jaw_px)
+    axis = np.array([math.cos(grasp.angle), math.sin(grasp.angle)])
+    normal = np.array([-axis[1], axis[0]])
+    c = np.asarray(grasp.center, dtype=np.float64)
+    half_l, half_j = axis * length / 2, normal * jaw / 2
+    return np.array([c - half_l - half_j, c + half_l - half_j, c + half_l + half_j, c - half_l + half_j])
+
+
+def _chord(hull: np.ndarray, point: np.ndarray, direction: np.ndarray) -> tuple[float, float] | None:
+    """Parameters (t_min, t_max) where point + t * direction crosses the convex polygon ``hull``."""
+    ts = []
+    n = len(hull)
+    for i in range(n):
+        a, b = hull[i], hull[(i + 1) % n]
+        edge = b - a
+        denom = direction[0] * edge[1] - direction[1] * edge[0]
+        if abs(denom) < 1e-12:
+            continue
+        diff = a - point
+        t = (diff[0] * edge[1] - diff[1] * edge[0]) / denom
+        s = (diff[0] * direction[1] - diff[1] * direction[0]) / denom
+        if -1e-9 <= s <= 1 + 1e-9:
+            ts.append(t)
+    if len(ts) < 2 or min(ts) > 0 or max(ts) < 0:
+        return None
+    return min(ts), max(ts)
+
+
+def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
+                  params: CorrectionParams = CorrectionParams()) -> CorrectionResult:
+    """Algorithm 1: the grasp re-centred, re-aligned and re-sized on the target mask (never raises)."""
+
+    def raw(reason: str) -> CorrectionResult:
+        return CorrectionResult(grasp, False, reason, grasp)
+
+    values = (*grasp.center, grasp.angle, grasp.width)
+    if not all(math.isfinite(float(x)) for x in values) or grasp.width < 0:
+        return raw("bad_grasp")
+    m = np.asarray(mask.mask if isinstance(mask, TargetMask) else mask)
+    if m.ndim != 2 or m.size == 0:
+        return raw("bad_mask")
+
+    polygon = _crop_polygon(grasp, params)
+    h, w = m.shape
+    u0, v0 = (max(0, int(math.floor(x)) - 1) for x in polygon.min(axis=0))
+    u1, v1 = min(w, int(math.ceil(polygon[:, 0].max())) + 2), min(h, int(math.ceil(polygon[:, 1].max())) + 2)
+    if u0 >= u1 or v0 >= v1:
+        return raw("empty_crop")
+    region = np.zeros((v1 - v0, u1 - u0), dtype=np.uint8)
+    shift = 4  # sub-pixel corners for fillConvexPoly
+    corners = np.round((polygon - [u0, v0]) * (1 << shift)).astype(np.int32)
+    cv2.fillConvexPoly(region, corners, 1, lineType=cv2.LINE_8, shift=shift)
+    crop = (region.astype(bool) & m[v0:v1, u0:u1].astype(bool)).astype(np.uint8)
+    area = int(crop.sum())
+    if area == 0:
+        return raw("empty_crop")
+    if area < params.min_area_px:
+        return raw("sliver")
+
+    moments = cv2.moments(crop, binaryImage=True)
+    centre = np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
+
+    contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    points = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)
+    hull = cv2.convexHull(points).reshape(-1, 2).astype(np.float64)
+    box = cv2.minAreaRect(hull.astype(np.float32))
+    if len(hull) < 3 or min(box[1]) < 1.0:
+        return raw("sliver")
+    corners_box = cv2.boxPoints(box)
+    side = corners_box[1] - corners_box[0]
+    first_axis = math.atan2(float(side[1]), float(side[0]))
+    candidates = [wrap_angle(first_axis), wrap_angle(first_axis + math.pi / 2)]
+    rect_angle = min(candidates, key=lambda a: _angle_difference(a, grasp.angle))
+    angle_kept = math.degrees(_angle_difference(rect_angle, grasp.angle)) > params.angle_threshold_deg
+    angle = wrap_angle(grasp.angle) if angle_kept else rect_angle
+
+    direction = np.array([math.cos(angle), math.sin(angle)])
+    chord = _chord(hull, centre, direction)
+    if chord is None or chord[1] - chord[0] <= 0:
+        return raw("axis_misses_hull")
+    width = chord[1] - chord[0] + PIXEL_EXTENT_PX + params.margin_px
+    width_clipped = bool(width > params.max_width_px)
+    width = min(width, params.max_width_px)
+
+    inner = cv2.erode(region, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    touches = bool((crop & (1 - inner)).any())
+    corrected = Grasp2D((float(centre[0] + u0), float(centre[1] + v0)), float(angle), float(width), grasp.quality)
+    return CorrectionResult(corrected, True, "angle_kept" if angle_kept else "corrected", grasp,
+                            width_clipped=width_clipped, crop_touches_border=touches)

@@ -1,0 +1,158 @@
+"""Image grasp -> top-down ``GraspPose`` in the robot base frame (depth, intrinsics, camera pose).
+
+- Depth at the grasp centre: median of the valid readings in a small window
+  (inside the mask when one is given), grown when the window holds only
+  holes, so single missing or noisy pixels do not move the grasp.
+- Position: the centre back-projected at that depth (the object's top at the
+  grasp) and lowered by the grasp depth: ``depth_fraction`` (0.5) of the
+  object's height, at most ``max_grasp_depth`` (fingers are short) and never
+  closer than ``min_clearance`` to the surface the object stands on. The
+  height is the top's height above that surface: the median height of the
+  valid pixels in a ring just outside the mask, or the table plane z = 0 of the
+  base frame when there is no mask or too few ring pixels.
+- Orientation: z axis = approach, straight down (base -z); x axis = closing
+  direction = the image grasp axis back-projected at the object's depth and
+  projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
+  gripper is symmetric under a half turn, and this keeps the wrist's turn small).
+- Opening: the grasp width in pixels as a distance in metres at that depth,
+  clipped to ``max_opening``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hardware.types import RGBDFrame
+from perception.errors import PerceptionError
+from perception.types import Grasp2D, GraspPose, TargetMask
+
+
+@dataclass(frozen=True)
+class LiftParams:
+    """Grasp depth and depth-sampling parameters (metres, pixels)."""
+
+    depth_fraction: float = 0.5
+    max_grasp_depth: float = 0.04
+    min_clearance: float = 0.005
+    window_px: int = 3  # half-size of the first depth window (7x7 px)
+    max_window_px: int = 15
+    ring_inner_px: int = 4
+    ring_outer_px: int = 14
+    min_ring_pixels: int = 20
+
+
+def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
+    if mask is None:
+        return None
+    m = np.asarray(mask.mask if isinstance(mask, TargetMask) else mask).astype(bool, copy=False)
+    if m.shape != tuple(shape):
+        raise PerceptionError("bad_mask", f"target mask is {m.shape}, the frame is {tuple(shape)}: segment this frame")
+    return m
+
+
+def centre_depth(frame: RGBDFrame, center: tuple[float, float], mask: np.ndarray | None = None,
+                 params: LiftParams = LiftParams()) -> float:
+    """Robust camera depth (m) at ``center``: median of valid readings in a growing window.
+
+    Raises PerceptionError("no_depth") when the largest window holds no valid reading.
+    """
+    h, w = frame.depth.shape
+    u, v = int(round(center[0])), int(round(center[1]))
+    if not (0 <= u < w and 0 <= v < h):
+        raise PerceptionError("bad_grasp", f"grasp centre ({center[0]:.1f}, {center[1]:.1f}) is outside the {w}x{h} image")
+    r = params.window_px
+    while True:
+        rows, cols = slice(max(0, v - r), v + r + 1), slice(max(0, u - r), u + r + 1)
+        d = frame.depth[rows, cols]
+        valid = np.isfinite(d) & (d > 0)
+        if mask is not None and (valid & mask[rows, cols]).any():
+            valid &= mask[rows, cols]
+        if valid.any():
+            return float(np.median(d[valid]))
+        if r >= params.max_window_px:
+            raise PerceptionError("no_depth", f"no valid depth within {r} px of grasp centre ({u}, {v}): "
+                                              "re-perceive or check the depth camera")
+        r = min(2 * r + 1, params.max_window_px)
+
+
+def back_project(frame: RGBDFrame, u, v, depth) -> np.ndarray:
+    """Points in the base frame (..., 3) of pixels (u, v) at camera depth ``depth`` (m)."""
+    K = frame.K
+    z = np.asarray(depth, dtype=np.float64)
+    x = (np.asarray(u, dtype=np.float64) - K[0, 2]) / K[0, 0] * z
+    y = (np.asarray(v, dtype=np.float64) - K[1, 2]) / K[1, 1] * z
+    camera = np.stack(np.broadcast_arrays(x, y, z), axis=-1)
+    return camera @ frame.T_base_camera[:3, :3].T + frame.T_base_camera[:3, 3]
+
+
+def pixels_for_distance(frame: RGBDFrame, center: tuple[float, float], distance: float,
+                        mask: TargetMask | np.ndarray | None = None) -> float:
+    """How many pixels ``distance`` metres span at the depth of ``center`` (e.g. the gripper's
+    maximum opening, for CorrectionParams.max_width_px)."""
+    z = centre_depth(frame, center, _mask_of(mask, frame.depth.shape))
+    return float(distance * 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z)
+
+
+def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParams) -> float:
+    """Base-frame z of the surface around the object (ring outside the mask), or the table plane 0."""
+    if mask is None:
+        return 0.0
+    vs, us = np.nonzero(mask)
+    if len(vs) == 0:
+        return 0.0
+    h, w = mask.shape
+    pad = params.ring_outer_px + 1
+    v0, v1 = max(0, vs.min() - pad), min(h, vs.max() + pad + 1)
+    u0, u1 = max(0, us.min() - pad), min(w, us.max() + pad + 1)
+    m = mask[v0:v1, u0:u1].astype(np.uint8)
+    outer = cv2.dilate(m, np.ones((2 * params.ring_outer_px + 1,) * 2, np.uint8))
+    inner = cv2.dilate(m, np.ones((2 * params.ring_inner_px + 1,) * 2, np.uint8))
+    d = frame.depth[v0:v1, u0:u1]
+    ring = (outer > 0) & (inner == 0) & np.isfinite(d) & (d > 0)
+    if ring.sum() < params.min_ring_pixels:
+        return 0.0
+    rv, ru = np.nonzero(ring)
+    points = back_project(frame, ru + u0, rv + v0, d[rv, ru])
+    return float(np.median(points[:, 2]))
+
+
+def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray | None = None,
+               max_opening: float = 0.12, params: LiftParams = LiftParams()) -> GraspPose:
+    """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
+
+    Raises PerceptionError("no_depth") when there is no depth near the centre,
+    ("bad_grasp") for a centre outside the image, ("bad_mask") for a mask of another size.
+    """
+    m = _mask_of(mask, frame.depth.shape)
+    z_cam = centre_depth(frame, grasp.center, m, params)
+    u, v = grasp.center
+    top = back_project(frame, u, v, z_cam)
+
+    half = max(grasp.width, 1.0) / 2.0
+    du, dv = math.cos(grasp.angle) * half, math.sin(grasp.angle) * half
+    ends = back_project(frame, np.array([u - du, u + du]), np.array([v - dv, v + dv]), z_cam)
+    closing = ends[1] - ends[0]
+    opening = float(np.linalg.norm(closing)) if grasp.width > 0 else 0.0
+    closing[2] = 0.0
+    norm = float(np.linalg.norm(closing))
+    if norm < 1e-9:
+        raise PerceptionError("bad_grasp", f"grasp axis at ({u:.0f}, {v:.0f}) is parallel to the camera's view "
+                                           "and has no direction on the table")
+    x_axis = closing / norm
+    if math.atan2(x_axis[1], x_axis[0]) <= -math.pi / 2 or math.atan2(x_axis[1], x_axis[0]) > math.pi / 2:
+        x_axis = -x_axis
+    z_axis = np.array([0.0, 0.0, -1.0])
+    y_axis = np.cross(z_axis, x_axis)
+
+    support = _support_height(frame, m, params)
+    height = max(0.0, float(top[2]) - support)
+    below_top = min(params.depth_fraction * height, params.max_grasp_depth)
+    z_grasp = max(float(top[2]) - below_top, support + params.min_clearance)
+
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2] = x_axis, y_axis, z_axis
+    T[:3, 3] = [top[0], top[1], z_grasp]
+    return GraspPose(T, float(min(max(opening, 0.0), max_opening)))

@@ -1,0 +1,88 @@
+"""Lifting an image grasp to a top-down GraspPose in the base frame."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from perception.bench import synthetic_box_scene
+from perception.errors import PerceptionError
+from perception.lift import lift_grasp, pixels_for_distance
+from perception.types import Grasp2D
+
+CENTRE_XY = (0.02, -0.44)
+
+
+def project(frame, point_base):
+    T_camera_base = np.linalg.inv(frame.T_base_camera)
+    p = T_camera_base[:3, :3] @ np.asarray(point_base) + T_camera_base[:3, 3]
+    return frame.K[0, 0] * p[0] / p[2] + frame.K[0, 2], frame.K[1, 1] * p[1] / p[2] + frame.K[1, 2], p[2]
+
+
+def image_angle_of_yaw(frame, yaw, at):
+    """Image angle (from +u towards +v) of a base-frame direction of yaw ``yaw`` through ``at``."""
+    a = project(frame, at)
+    b = project(frame, np.asarray(at) + 0.01 * np.array([math.cos(yaw), math.sin(yaw), 0.0]))
+    return math.atan2(b[1] - a[1], b[0] - a[0])
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return synthetic_box_scene(0, size=(0.06, 0.035, 0.05), yaw=0.5, centre_xy=CENTRE_XY)
+
+
+def test_pose_is_top_down_at_half_height_with_yaw_and_opening_from_the_image(scene):
+    frame, box = scene
+    top = (*CENTRE_XY, 0.05)
+    u, v, z_cam = project(frame, top)
+    closing_yaw = 0.5 + math.pi / 2 - math.pi  # across the box, wrapped to (-pi/2, pi/2]
+    angle = image_angle_of_yaw(frame, closing_yaw, top)
+    width_px = 40.0
+    pose = lift_grasp(Grasp2D((u, v), angle, width_px, 0.9), frame, box)
+    R = pose.T_base_grasp[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    np.testing.assert_allclose(R[:, 2], [0, 0, -1], atol=1e-9)  # approach straight down
+    assert abs(R[2, 0]) < 1e-9  # closing axis in the table plane
+    assert pose.yaw == pytest.approx(closing_yaw, abs=math.radians(0.5))
+    np.testing.assert_allclose(pose.position[:2], CENTRE_XY, atol=0.003)
+    assert pose.position[2] == pytest.approx(0.025, abs=0.004)  # half of the 5 cm box below its top
+    assert pose.opening == pytest.approx(width_px * z_cam / frame.K[0, 0], rel=0.02)
+
+
+def test_depth_holes_and_outliers_at_the_centre_do_not_move_the_grasp(scene):
+    frame, box = scene
+    u, v, _ = project(frame, (*CENTRE_XY, 0.05))
+    clean = lift_grasp(Grasp2D((u, v), 0.3, 40.0, 0.9), frame, box)
+    depth = frame.depth.copy()
+    ui, vi = int(round(u)), int(round(v))
+    depth[vi - 2:vi + 3, ui - 2:ui + 3] = 0.0
+    depth[vi - 3, ui - 3], depth[vi + 3, ui + 3] = 0.2, np.nan
+    holed = dataclasses.replace(frame, depth=depth)
+    pose = lift_grasp(Grasp2D((u, v), 0.3, 40.0, 0.9), holed, box)
+    np.testing.assert_allclose(pose.position, clean.position, atol=0.003)
+    depth[vi - 20:vi + 21, ui - 20:ui + 21] = 0.0
+    with pytest.raises(PerceptionError) as info:
+        lift_grasp(Grasp2D((u, v), 0.3, 40.0, 0.9), dataclasses.replace(frame, depth=depth), box)
+    assert info.value.reason == "no_depth"
+
+
+def test_opening_is_clipped_and_tall_objects_are_grasped_at_most_the_finger_depth_below_the_top():
+    frame, box = synthetic_box_scene(1, size=(0.05, 0.04, 0.20), yaw=0.0, centre_xy=CENTRE_XY, depth_noise=False)
+    u, v, _ = project(frame, (*CENTRE_XY, 0.20))
+    pose = lift_grasp(Grasp2D((u, v), 0.0, 400.0, 0.9), frame, box, max_opening=0.08)
+    assert pose.opening == pytest.approx(0.08)
+    assert pose.position[2] == pytest.approx(0.20 - 0.04, abs=0.003)
+    no_mask = lift_grasp(Grasp2D((u, v), 0.0, 40.0, 0.9), frame)  # table plane z = 0 as the support
+    assert no_mask.position[2] == pytest.approx(0.20 - 0.04, abs=0.003)
+
+
+def test_pixels_for_distance_matches_the_camera_scale(scene):
+    frame, box = scene
+    u, v, z_cam = project(frame, (*CENTRE_XY, 0.05))
+    assert pixels_for_distance(frame, (u, v), 0.12, box) == pytest.approx(0.12 * frame.K[0, 0] / z_cam, rel=0.01)
+    with pytest.raises(PerceptionError) as info:
+        lift_grasp(Grasp2D((-5.0, v), 0.0, 40.0, 0.9), frame)
+    assert info.value.reason == "bad_grasp"
