@@ -61,14 +61,21 @@ class SegmentationParams:
     scale: int = 2  # camera pixels per working pixel along each axis
     foreground_height: float = 0.005  # above the plane: beyond the depth noise of the sensor
     edge_height: float = 0.006  # height step between neighbouring working pixels that cuts the graph
-    edge_colour: float = 16.0  # Lab distance (uint8 Lab units) between neighbours that cuts the graph
-    luminance_weight: float = 0.5  # shading changes luminance more than chroma
+    edge_colour: float = 40.0  # RGB distance (sum over channels, 0-255 units) between neighbours that cuts the graph
     click_radius: int = 3  # a click this close (working px) to an object still selects it
     wall_reach: int = 12  # how far (working px) a visible side wall can extend from the object's top
     footprint_margin: float = 0.002  # m added around the footprint when taking side walls back
     wall_height_tolerance: float = 0.003  # m a wall pixel may exceed the region's highest point (noise)
     wall_slope: float = 0.003  # m per working px on both sides of a pixel: steep like a wall seen from above
+    merge_chroma: float = 0.05  # chromaticity distance (r, g, b over their sum) within one object's parts
+    merge_brightness: float = 2.5  # brightness ratio between one object's parts (shading of facets and walls)
+    merge_step: float = 0.012  # m height step across a boundary still counted as continuous
+    merge_rise: float = 0.018  # m a merged part may stand above the prompted part (more: an object on top)
+    merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
+    merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
+    occluder_height: float = 0.008  # m above the object: a part standing on it that may split it in pieces
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
+    box_candidates: int = 4  # parts with most pixels in the box whose objects are compared with the box
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
@@ -106,27 +113,27 @@ class Segmenter:
         _check_prompt(prompt, width, height)
         scene = self._prepare(frame)
         if isinstance(prompt, PointPrompt):
-            region, seed = self._point_region(scene, prompt)
-            region = self._take_walls(scene, region, seed)
-            kind = "point"
+            region = self._point_region(scene, prompt)
         else:
-            region, seed = self._box_region(scene, prompt)
-            kind = "box"
+            region = self._box_region(scene, prompt)
         region = self._fill_small_holes(scene, region)
         score = self._score(scene, region)
         if isinstance(prompt, BoxPrompt):
-            score *= _box_iou(_bbox(region), self._working_box(scene, prompt))
+            score *= _box_iou(region.bbox(), self._working_box(scene, prompt))
         mask = self._to_camera_resolution(region, height, width)
-        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
+        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt="point" if isinstance(prompt, PointPrompt) else "box")
 
     # ---------------------------------------------------------- preparation
     def _prepare(self, frame: RGBDFrame) -> "_Scene":
         p = self.params
         s = p.scale
         depth = np.ascontiguousarray(frame.depth[::s, ::s], dtype=np.float32)
-        rgb = np.ascontiguousarray(frame.rgb[::s, ::s])
-        valid = np.isfinite(depth) & (depth > 0)
-        depth = np.where(valid, depth, np.float32(np.nan))
+        depth[~np.isfinite(depth)] = 0.0
+        # A 3x3 median removes sensor holes and single-pixel spikes but keeps depth steps sharp.
+        depth = cv2.medianBlur(depth, 3)
+        rgb = cv2.medianBlur(np.ascontiguousarray(frame.rgb[::s, ::s]), 3)
+        valid = depth > 0
+        depth[~valid] = np.nan
         K = np.asarray(frame.K, dtype=np.float64)
         # Rays at unit depth; the working pixel (j, i) is the camera pixel (s*j, s*i).
         ray_x = ((np.arange(depth.shape[1]) * s - K[0, 2]) / K[0, 0]).astype(np.float32)
@@ -148,17 +155,16 @@ class Segmenter:
             h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
 
         foreground = h > p.foreground_height  # NaN compares False: no depth, no foreground
-        lab = cv2.cvtColor(rgb, cv2.COLOR_RGB2LAB).astype(np.float32)
-        lab[..., 0] *= p.luminance_weight
-
         # Links between 4-neighbours: both in the foreground, depth-continuous, colour-similar.
-        link_x = _links(h[:, 1:], h[:, :-1], lab[:, 1:], lab[:, :-1], p) & foreground[:, 1:] & foreground[:, :-1]
-        link_y = _links(h[1:], h[:-1], lab[1:], lab[:-1], p) & foreground[1:] & foreground[:-1]
+        link_x = _links(h[:, 1:], h[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & foreground[:, 1:] & foreground[:, :-1]
+        link_y = _links(h[1:], h[:-1], rgb[1:], rgb[:-1], p) & foreground[1:] & foreground[:-1]
         graph = np.zeros((2 * depth.shape[0] - 1, 2 * depth.shape[1] - 1), np.uint8)
         graph[0::2, 0::2] = foreground
         graph[0::2, 1::2] = link_x
         graph[1::2, 0::2] = link_y
-        return _Scene(depth, valid, h, foreground, link_x, link_y, graph, T_plane_camera, ray_x, ray_y, s)
+        count, labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
+        parts = _Parts(labels[0::2, 0::2], count, h, rgb, p.merge_step)
+        return _Scene(depth, valid, h, foreground, link_x, link_y, parts, T_plane_camera, ray_x, ray_y, s)
 
     def _fit_plane(self, depth, valid, ray_x, ray_y) -> np.ndarray:
         """T_plane_camera of the dominant plane (z up towards the camera), by RANSAC on the depth points."""
@@ -198,7 +204,7 @@ class Segmenter:
         return T
 
     # --------------------------------------------------------------- prompts
-    def _point_region(self, scene: "_Scene", prompt: PointPrompt) -> tuple[np.ndarray, tuple[int, int]]:
+    def _point_region(self, scene: "_Scene", prompt: PointPrompt) -> "_Region":
         s = scene.scale
         rows, cols = scene.foreground.shape
         j = min(int(prompt.u) // s, cols - 1)
@@ -209,60 +215,134 @@ class Segmenter:
                 "no_object_at_point",
                 f"click ({prompt.u:.0f}, {prompt.v:.0f}): nothing stands above the table there; click on an object",
             )
-        return self._component(scene.graph, seed), seed
+        return self._object_of(scene, int(scene.parts.labels[seed]), seed)
 
     def _nearest_foreground(self, scene: "_Scene", i: int, j: int) -> tuple[int, int] | None:
+        """The foreground pixel nearest to (i, j) within the click radius, preferring larger parts
+        (a click on a speck at an object's edge means the object)."""
         r = self.params.click_radius
         i0, j0 = max(0, i - r), max(0, j - r)
         window = scene.foreground[i0 : i + r + 1, j0 : j + r + 1]
         ii, jj = np.nonzero(window)
         if ii.size == 0:
             return None
-        k = int(np.argmin((ii + i0 - i) ** 2 + (jj + j0 - j) ** 2))
-        return int(ii[k] + i0), int(jj[k] + j0)
+        ii, jj = ii + i0, jj + j0
+        speck = scene.parts.area[scene.parts.labels[ii, jj]] < 3
+        k = int(np.argmin(np.hypot(ii - i, jj - j) + speck * 2 * r))
+        return int(ii[k]), int(jj[k])
 
-    @staticmethod
-    def _component(graph: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
-        """Working-resolution mask of the graph component holding the seed node."""
-        fill = np.zeros((graph.shape[0] + 2, graph.shape[1] + 2), np.uint8)
-        flags = 4 | cv2.FLOODFILL_MASK_ONLY | cv2.FLOODFILL_FIXED_RANGE | (1 << 8)
-        cv2.floodFill(graph, fill, (2 * seed[1], 2 * seed[0]), 1, 0, 0, flags)
-        return fill[1:-1:2, 1:-1:2].astype(bool)
+    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int]) -> "_Region":
+        """The object that part ``label`` belongs to: its parts merged, side walls taken back."""
+        parts = scene.parts
+        member = np.zeros(parts.count, np.uint8)
+        member[list(self._merge_parts(parts, label))] = 1
+        whole = member[parts.labels]
+        j, i, w, h = cv2.boundingRect(whole)
+        r = self.params.wall_reach
+        rows, cols = whole.shape
+        i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
+        region = _Region(whole[i0:i1, j0:j1].astype(bool), i0, j0)
+        return self._take_walls(scene, region, seed)
 
-    def _box_region(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[np.ndarray, tuple[int, int]]:
+    def _merge_parts(self, parts: "_Parts", seed: int) -> set[int]:
+        """Grow from one part over neighbouring parts of the same object.
+
+        A neighbour joins when its colour matches in chromaticity (shading changes brightness, not
+        chromaticity), the boundary between them is partly depth-continuous, and it neither stands
+        well above the seed part (an object on top) nor, being a large flat surface, lies well below
+        it (the object underneath). Pieces of the object split apart by something standing on it are
+        joined across that occluder when they lie at the seed part's height.
+        """
+        p = self.params
+        ref = parts.mean_h[seed]
+        region = {seed}
+        rgb_sum, area = parts.rgb_sum[seed].copy(), int(parts.area[seed])
+        frontier = [seed]
+        tried_occluders: set[int] = set()
+        while True:
+            while frontier:
+                a = frontier.pop()
+                for b, (_, rise, continuity) in parts.neighbours(a).items():
+                    if b in region or continuity <= 0.25 or not self._joins(parts, rgb_sum, area, ref, b):
+                        continue
+                    if parts.area[b] < p.merge_flat_area and rise > p.edge_height:
+                        continue  # climbing a wall: the side of something standing on the object
+                    region.add(b)
+                    rgb_sum += parts.rgb_sum[b]
+                    area += int(parts.area[b])
+                    frontier.append(b)
+            # Pieces on the far side of something standing on the object.
+            for a in list(region):
+                for o, (_, rise, _) in parts.neighbours(a).items():
+                    if o in region or o in tried_occluders or parts.mean_h[o] <= ref + p.occluder_height or rise <= 0:
+                        continue
+                    tried_occluders.add(o)
+                    for b in parts.neighbours(o):
+                        if (
+                            b not in region
+                            and abs(parts.mean_h[b] - ref) <= p.occluder_height
+                            and parts.area[b] >= 3
+                            and self._joins(parts, rgb_sum, area, ref, b)
+                        ):
+                            region.add(b)
+                            rgb_sum += parts.rgb_sum[b]
+                            area += int(parts.area[b])
+                            frontier.append(b)
+            if not frontier:
+                return region
+
+    def _joins(self, parts: "_Parts", rgb_sum: np.ndarray, area: int, ref: float, b: int) -> bool:
+        p = self.params
+        total = rgb_sum.sum()
+        other = parts.rgb_sum[b]
+        other_total = other.sum()
+        if total <= 0 or other_total <= 0:
+            return False
+        if np.abs(rgb_sum / total - other / other_total).sum() > p.merge_chroma * (2.0 if parts.area[b] <= 2 else 1.0):
+            return False
+        ratio = (other_total / parts.area[b]) / (total / area)
+        if not (1.0 / p.merge_brightness <= ratio <= p.merge_brightness):
+            return False
+        h = parts.mean_h[b]
+        if h > ref + p.merge_rise:
+            return False
+        return not (parts.area[b] >= p.merge_flat_area and h < ref - p.merge_drop)
+
+    def _box_region(self, scene: "_Scene", prompt: BoxPrompt) -> "_Region":
         p = self.params
         box = self._working_box(scene, prompt)
-        j0, i0, j1, i1 = (int(np.floor(box[0])), int(np.floor(box[1])), int(np.ceil(box[2])), int(np.ceil(box[3])))
         rows, cols = scene.foreground.shape
-        j0, i0, j1, i1 = max(0, j0), max(0, i0), min(cols, max(j1, j0 + 1)), min(rows, max(i1, i0 + 1))
-        count, labels = cv2.connectedComponents(scene.graph, connectivity=4, ltype=cv2.CV_32S)
-        nodes = labels[0::2, 0::2]
-        inside = nodes[i0:i1, j0:j1]
-        in_box = np.bincount(inside.ravel(), minlength=count)
+        j0, i0 = max(0, int(np.floor(box[0]))), max(0, int(np.floor(box[1])))
+        j1, i1 = min(cols, max(int(np.ceil(box[2])), j0 + 1)), min(rows, max(int(np.ceil(box[3])), i0 + 1))
+        inside = scene.parts.labels[i0:i1, j0:j1]
+        in_box = np.bincount(inside.ravel(), minlength=scene.parts.count)
         in_box[0] = 0
         if not np.any(in_box):
             raise PerceptionError(
                 "no_object_in_box",
                 f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): nothing stands above the table inside it",
             )
-        candidates = np.argsort(in_box)[::-1][:3]
         mu, mv = p.box_margin * (box[2] - box[0]), p.box_margin * (box[3] - box[1])
-        margin_window = np.zeros_like(scene.foreground)
-        margin_window[max(0, int(box[1] - mv)) : int(np.ceil(box[3] + mv)), max(0, int(box[0] - mu)) : int(np.ceil(box[2] + mu))] = True
-        best_iou, best = -1.0, None
-        for label in candidates:
-            if in_box[label] == 0:
+        window = (int(box[1] - mv), int(np.ceil(box[3] + mv)), int(box[0] - mu), int(np.ceil(box[2] + mu)))
+        best_fit, best = -1.0, None
+        covered = np.zeros(scene.parts.count, bool)
+        for label in np.argsort(in_box)[::-1][: p.box_candidates]:
+            if in_box[label] == 0 or covered[label]:
                 continue
-            region = nodes == label
             ii, jj = np.nonzero(inside == label)
-            seed = (int(ii[0] + i0), int(jj[0] + j0))
-            region = self._take_walls(scene, region, seed)
-            region &= margin_window
-            if not np.any(region):
+            region = self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)))
+            covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
+            region = region.clipped(*window)
+            if region is None:
                 continue
-            iou = _box_iou(_bbox(region), box)
-            if iou > best_iou:
-                best_iou, best = iou, (region, seed)
+            fit = _box_iou(region.bbox(), box)
+            if fit > best_fit:
+                best_fit, best = fit, region
+        if best is None:
+            raise PerceptionError(
+                "no_object_in_box",
+                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): no object fits inside it",
+            )
         return best
 
     def _working_box(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[float, float, float, float]:
@@ -270,21 +350,16 @@ class Segmenter:
         return (prompt.u0 / s, prompt.v0 / s, prompt.u1 / s, prompt.v1 / s)
 
     # ------------------------------------------------------------ clean up
-    def _take_walls(self, scene: "_Scene", region: np.ndarray, seed: tuple[int, int]) -> np.ndarray:
+    def _take_walls(self, scene: "_Scene", region: "_Region", seed: tuple[int, int]) -> "_Region":
         """Add the foreground pixels next to the region that lie under its footprint on the plane and
         not above its top: the object's visible side walls, cut from the top by the depth-continuity test."""
         p = self.params
-        rows, cols = region.shape
-        ii, jj = np.nonzero(region)
-        r = p.wall_reach
-        i0, i1 = max(0, ii.min() - r), min(rows, ii.max() + r + 1)
-        j0, j1 = max(0, jj.min() - r), min(cols, jj.max() + r + 1)
-        roi = (slice(i0, i1), slice(j0, j1))
-        h = scene.height[roi]
-        depth = scene.depth[roi]
-        x = _plane_coordinate(scene.T_plane_camera, 0, depth, scene.ray_x[j0:j1], scene.ray_y[i0:i1])
-        y = _plane_coordinate(scene.T_plane_camera, 1, depth, scene.ray_x[j0:j1], scene.ray_y[i0:i1])
-        inner = region[roi]
+        rows, cols = region.rows, region.cols
+        h = scene.height[rows, cols]
+        depth = scene.depth[rows, cols]
+        x = _plane_coordinate(scene.T_plane_camera, 0, depth, scene.ray_x[cols], scene.ray_y[rows])
+        y = _plane_coordinate(scene.T_plane_camera, 1, depth, scene.ray_x[cols], scene.ray_y[rows])
+        inner = region.mask
         top = float(np.max(h[inner])) + p.wall_height_tolerance
 
         cell = p.footprint_margin
@@ -292,11 +367,10 @@ class Segmenter:
         gx = np.round((x[inner] - ox) / cell).astype(np.int32)
         gy = np.round((y[inner] - oy) / cell).astype(np.int32)
         grid = np.zeros((int(gy.max()) + 3, int(gx.max()) + 3), np.uint8)
-        hull = cv2.convexHull(np.stack([gx, gy], axis=1))
-        cv2.fillConvexPoly(grid, hull, 1)
+        cv2.fillConvexPoly(grid, cv2.convexHull(np.stack([gx, gy], axis=1)), 1)
         grid = cv2.dilate(grid, np.ones((3, 3), np.uint8))  # the hull of pixel centres falls short of the edge
 
-        candidates = scene.foreground[roi] & ~inner & (h <= top) & _steep(h, p.wall_slope)
+        candidates = scene.foreground[rows, cols] & ~inner & (h <= top) & _steep(h, p.wall_slope)
         ci, cj = np.nonzero(candidates)
         cx = np.round((x[ci, cj] - ox) / cell).astype(np.int32)
         cy = np.round((y[ci, cj] - oy) / cell).astype(np.int32)
@@ -306,62 +380,83 @@ class Segmenter:
         grown = inner.astype(np.uint8)
         grown[ci[under], cj[under]] = 1
         fill = np.zeros((grown.shape[0] + 2, grown.shape[1] + 2), np.uint8)
-        cv2.floodFill(grown, fill, (seed[1] - j0, seed[0] - i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
-        out = np.zeros_like(region)
-        out[roi] = fill[1:-1, 1:-1].astype(bool)
-        return out
+        cv2.floodFill(grown, fill, (seed[1] - region.j0, seed[0] - region.i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+        return _Region(fill[1:-1, 1:-1].astype(bool) | inner, region.i0, region.j0)
 
-    def _fill_small_holes(self, scene: "_Scene", region: np.ndarray) -> np.ndarray:
+    def _fill_small_holes(self, scene: "_Scene", region: "_Region") -> "_Region":
         """Fill holes that are sensor drop-outs or a few pixels of noise; keep real ones (a tape's inside)."""
-        ii, jj = np.nonzero(region)
-        i0, i1 = max(0, ii.min() - 1), min(region.shape[0], ii.max() + 2)
-        j0, j1 = max(0, jj.min() - 1), min(region.shape[1], jj.max() + 2)
-        sub = region[i0:i1, j0:j1]
-        outside = np.pad(~sub, 1, constant_values=True).astype(np.uint8)
+        outside = np.pad(~region.mask, 1, constant_values=True).astype(np.uint8)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(outside, connectivity=4)
-        if count <= 2:
+        if count <= 2:  # the region itself (label 0) and what surrounds it
             return region
+        border = labels[0, 0]
         labels = labels[1:-1, 1:-1]
-        border = labels[0, 0] if outside[0, 0] else 0
-        no_depth = ~scene.valid[i0:i1, j0:j1]
-        holes = labels > 0
-        holes &= labels != border
+        holes = (labels > 0) & (labels != border)
         if not np.any(holes):
             return region
+        no_depth = ~scene.valid[region.rows, region.cols]
         small = stats[:, cv2.CC_STAT_AREA] <= self.params.max_hole_area
         all_missing = np.bincount(labels[no_depth], minlength=count) == stats[:, cv2.CC_STAT_AREA]
-        fill = holes & (small | all_missing)[labels]
-        out = region.copy()
-        out[i0:i1, j0:j1] |= fill
-        return out
+        return _Region(region.mask | (holes & (small | all_missing)[labels]), region.i0, region.j0)
 
-    def _score(self, scene: "_Scene", region: np.ndarray) -> float:
-        """Half edge agreement (boundary pixels whose outward neighbour is not linked to them),
+    def _score(self, scene: "_Scene", region: "_Region") -> float:
+        """Half edge agreement (boundary pixels not linked to a neighbour outside the region),
         half solidity (area over convex hull area)."""
-        padded = np.pad(region, 1)
-        inner = padded[1:-1, 1:-1]
-        boundary = inner & ~(padded[:-2, 1:-1] & padded[2:, 1:-1] & padded[1:-1, :-2] & padded[1:-1, 2:])
-        # A boundary pixel leaks when it is linked to a neighbour outside the region.
-        leak = np.zeros_like(region)
-        lx, ly = scene.link_x, scene.link_y
-        leak[:, :-1] |= lx & region[:, :-1] & ~region[:, 1:]
-        leak[:, 1:] |= lx & region[:, 1:] & ~region[:, :-1]
-        leak[:-1] |= ly & region[:-1] & ~region[1:]
-        leak[1:] |= ly & region[1:] & ~region[:-1]
-        n_boundary = max(1, int(np.count_nonzero(boundary)))
-        agreement = 1.0 - np.count_nonzero(leak & boundary) / n_boundary
-        ii, jj = np.nonzero(region)
+        mask = np.pad(region.mask, 1)
+        padded_rows = slice(region.i0 - 1, region.i0 + region.mask.shape[0] + 1)
+        padded_cols = slice(region.j0 - 1, region.j0 + region.mask.shape[1] + 1)
+        lx = _window(scene.link_x, padded_rows, slice(padded_cols.start, padded_cols.stop - 1))
+        ly = _window(scene.link_y, slice(padded_rows.start, padded_rows.stop - 1), padded_cols)
+        leak = np.zeros_like(mask)
+        leak[:, :-1] |= lx & mask[:, :-1] & ~mask[:, 1:]
+        leak[:, 1:] |= lx & mask[:, 1:] & ~mask[:, :-1]
+        leak[:-1] |= ly & mask[:-1] & ~mask[1:]
+        leak[1:] |= ly & mask[1:] & ~mask[:-1]
+        interior = mask[1:-1, 1:-1] & mask[:-2, 1:-1] & mask[2:, 1:-1] & mask[1:-1, :-2] & mask[1:-1, 2:]
+        n_boundary = max(1, int(np.count_nonzero(region.mask)) - int(np.count_nonzero(interior)))
+        agreement = 1.0 - np.count_nonzero(leak) / n_boundary
+        ii, jj = np.nonzero(region.mask)
         hull = cv2.convexHull(np.stack([jj, ii], axis=1).astype(np.int32))
         hull_area = cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0  # pixel-centre hull misses half a pixel rim
         solidity = min(1.0, ii.size / hull_area)
-        return 0.5 * agreement + 0.5 * solidity
+        return 0.5 * max(0.0, agreement) + 0.5 * solidity
 
-    def _to_camera_resolution(self, region: np.ndarray, height: int, width: int) -> np.ndarray:
+    def _to_camera_resolution(self, region: "_Region", height: int, width: int) -> np.ndarray:
         s = self.params.scale
-        if s == 1:
-            return region
-        full = np.repeat(np.repeat(region, s, axis=0), s, axis=1)
-        return np.ascontiguousarray(full[:height, :width])
+        mask = np.zeros((height, width), bool)
+        block = np.repeat(np.repeat(region.mask, s, axis=0), s, axis=1) if s > 1 else region.mask
+        block = block[: height - region.i0 * s, : width - region.j0 * s]
+        mask[region.i0 * s : region.i0 * s + block.shape[0], region.j0 * s : region.j0 * s + block.shape[1]] = block
+        return mask
+
+
+@dataclass
+class _Region:
+    """A working-resolution mask over the window whose top-left working pixel is (i0, j0)."""
+
+    mask: np.ndarray
+    i0: int
+    j0: int
+
+    @property
+    def rows(self) -> slice:
+        return slice(self.i0, self.i0 + self.mask.shape[0])
+
+    @property
+    def cols(self) -> slice:
+        return slice(self.j0, self.j0 + self.mask.shape[1])
+
+    def bbox(self) -> tuple[float, float, float, float]:
+        """(u0, v0, u1, v1) in working pixels, pixel edges included."""
+        j, i, w, h = cv2.boundingRect(self.mask.astype(np.uint8))
+        return (float(self.j0 + j), float(self.i0 + i), float(self.j0 + j + w), float(self.i0 + i + h))
+
+    def clipped(self, r0: int, r1: int, c0: int, c1: int) -> "_Region | None":
+        """The part inside rows r0..r1, columns c0..c1 (working px), or None when nothing is left."""
+        keep = np.zeros_like(self.mask)
+        keep[max(0, r0 - self.i0) : max(0, r1 - self.i0), max(0, c0 - self.j0) : max(0, c1 - self.j0)] = True
+        mask = self.mask & keep
+        return _Region(mask, self.i0, self.j0) if np.any(mask) else None
 
 
 @dataclass
@@ -374,16 +469,70 @@ class _Scene:
     foreground: np.ndarray
     link_x: np.ndarray
     link_y: np.ndarray
-    graph: np.ndarray
+    parts: "_Parts"
     T_plane_camera: np.ndarray
     ray_x: np.ndarray
     ray_y: np.ndarray
     scale: int
 
 
-def _links(h_a, h_b, lab_a, lab_b, p: SegmentationParams) -> np.ndarray:
-    colour = np.sum((lab_a - lab_b) ** 2, axis=-1)
-    return (np.abs(h_a - h_b) <= p.edge_height) & (colour <= p.edge_colour**2)
+class _Parts:
+    """The graph's components ("parts": pieces of surface of one colour without depth steps) with their
+    pixel count, colour sum, mean height, and the boundaries between them."""
+
+    def __init__(self, labels: np.ndarray, count: int, h: np.ndarray, rgb: np.ndarray, step: float):
+        self.labels, self.count = labels, count
+        where = np.flatnonzero(labels)
+        flat = labels.ravel()[where]
+        self.area = np.bincount(flat, minlength=count)
+        colours = rgb.reshape(-1, 3)[where].astype(np.float64)
+        self.rgb_sum = np.stack([np.bincount(flat, colours[:, c], minlength=count) for c in range(3)], axis=1)
+        self.mean_h = np.bincount(flat, h.ravel()[where], minlength=count) / np.maximum(self.area, 1)
+        # Boundary pixel pairs between two different parts, ordered (low label, high label).
+        pairs = []
+        for a, b, ha, hb in ((labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]), (labels[:-1], labels[1:], h[:-1], h[1:])):
+            sel = (a != b) & (a > 0) & (b > 0)
+            pairs.append((a[sel], b[sel], (hb[sel] - ha[sel])))
+        la = np.concatenate([q[0] for q in pairs])
+        lb = np.concatenate([q[1] for q in pairs])
+        dh = np.concatenate([q[2] for q in pairs])
+        swap = la > lb
+        lo, hi = np.where(swap, lb, la), np.where(swap, la, lb)
+        rise = np.where(swap, -dh, dh)  # height of the high-label side minus the low-label side
+        keys, inverse = np.unique(lo.astype(np.int64) * count + hi, return_inverse=True)
+        n = np.bincount(inverse, minlength=len(keys))
+        self._pair_lo, self._pair_hi = (keys // count).astype(np.int64), (keys % count).astype(np.int64)
+        self._pair_count = n
+        self._pair_rise = np.bincount(inverse, rise, minlength=len(keys)) / np.maximum(n, 1)
+        self._pair_continuity = np.bincount(inverse, np.abs(rise) <= step, minlength=len(keys)) / np.maximum(n, 1)
+        order_lo, order_hi = np.argsort(self._pair_lo, kind="stable"), np.argsort(self._pair_hi, kind="stable")
+        self._by_lo, self._lo_sorted = order_lo, self._pair_lo[order_lo]
+        self._by_hi, self._hi_sorted = order_hi, self._pair_hi[order_hi]
+        self._cache: dict[int, dict[int, tuple[int, float, float]]] = {}
+
+    def neighbours(self, a: int) -> dict[int, tuple[int, float, float]]:
+        """Parts bordering part ``a``: {label: (boundary pixels, mean rise of that part over a, continuous fraction)}."""
+        found = self._cache.get(a)
+        if found is not None:
+            return found
+        found = {}
+        for order, sorted_labels, other, sign in (
+            (self._by_lo, self._lo_sorted, self._pair_hi, 1.0),
+            (self._by_hi, self._hi_sorted, self._pair_lo, -1.0),
+        ):
+            first, last = np.searchsorted(sorted_labels, [a, a + 1])
+            for k in order[first:last]:
+                found[int(other[k])] = (int(self._pair_count[k]), sign * float(self._pair_rise[k]), float(self._pair_continuity[k]))
+        self._cache[a] = found
+        return found
+
+
+_CHANNEL_SUM = np.ones((1, 3), np.float32)
+
+
+def _links(h_a, h_b, rgb_a, rgb_b, p: SegmentationParams) -> np.ndarray:
+    colour = cv2.transform(cv2.absdiff(rgb_a, rgb_b), _CHANNEL_SUM)  # L1 over the channels, saturating at 255
+    return (np.abs(h_a - h_b) <= p.edge_height) & (colour <= p.edge_colour)
 
 
 def _steep(h: np.ndarray, slope: float) -> np.ndarray:
@@ -455,10 +604,14 @@ def _check_prompt(prompt, width: int, height: int) -> None:
     )
 
 
-def _bbox(region: np.ndarray) -> tuple[float, float, float, float]:
-    """(u0, v0, u1, v1) of a working mask, pixel edges included."""
-    ii, jj = np.nonzero(region)
-    return (float(jj.min()), float(ii.min()), float(jj.max() + 1), float(ii.max() + 1))
+def _window(array: np.ndarray, rows: slice, cols: slice) -> np.ndarray:
+    """array[rows, cols] where the slices may reach one past any edge; outside reads as False."""
+    out = np.zeros((rows.stop - rows.start, cols.stop - cols.start), array.dtype)
+    r0, c0 = max(rows.start, 0), max(cols.start, 0)
+    r1, c1 = min(rows.stop, array.shape[0]), min(cols.stop, array.shape[1])
+    if r1 > r0 and c1 > c0:
+        out[r0 - rows.start : r1 - rows.start, c0 - cols.start : c1 - cols.start] = array[r0:r1, c0:c1]
+    return out
 
 
 def _box_iou(a, b) -> float:
