@@ -6,7 +6,7 @@ on by default): Gaussian with a standard deviation that grows with the square
 of the distance (``depth_noise_sigma_at_1m`` at 1 m), plus a small fraction of
 pixels with no reading (depth 0), as structured-light and stereo sensors give.
 K follows from the vertical field of view (square pixels, principal point at
-the image centre); T_base_camera is in the OpenCV optical convention (x right,
+the image centre as the renderer rasterises it); T_base_camera is in the OpenCV optical convention (x right,
 y down, z forward).
 """
 from __future__ import annotations
@@ -47,7 +47,9 @@ class SimCamera:
         view = np.array(self._view, dtype=float).reshape(4, 4).T  # pybullet gives column-major
         self.T_base_camera = np.linalg.inv(GL_TO_CV @ view)
         fy = (self.height / 2.0) / math.tan(self.vertical_fov / 2.0)
-        self.K = np.array([[fy, 0.0, self.width / 2.0 - 0.5], [0.0, fy, self.height / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+        # Principal point measured on TinyRenderer's rasterisation (it samples at integer pixel positions in its
+        # bottom-up rows): projected box corners land on the rendered ones to within 0.1 px with these values.
+        self.K = np.array([[fy, 0.0, self.width / 2.0], [0.0, fy, self.height / 2.0 - 1.0], [0.0, 0.0, 1.0]])
         self._cache_step = -1
         self._cache: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -306,6 +307,22 @@ def build_scene_spec(name: str, seed: int) -> SceneSpec:
     raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in {MAX_ATTEMPTS} attempts: try another seed")
 
 
+def _check_urdf(urdf: Path, where: str) -> None:
+    """Catch a broken object URDF here with a clear line (pybullet itself only says 'Cannot load URDF file')."""
+    try:
+        root = ElementTree.parse(urdf).getroot()
+    except (ElementTree.ParseError, OSError) as exc:
+        raise SceneError(f"{where}: URDF '{urdf}' is not readable XML ({exc})") from exc
+    if root.tag != "robot" or root.find("link") is None:
+        raise SceneError(f"{where}: URDF '{urdf}' has no <robot> with a <link>")
+    for mesh in root.iter("mesh"):
+        filename = mesh.get("filename", "")
+        if filename.startswith("package://"):
+            continue  # resolved by pybullet's search path, not checkable here
+        if not (urdf.parent / filename).is_file():
+            raise SceneError(f"{where}: URDF '{urdf}' refers to mesh '{filename}', which does not exist")
+
+
 def _number_list(value, lengths: tuple[int, ...], what: str, where: str) -> list[float]:
     if not isinstance(value, list) or len(value) not in lengths or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
@@ -333,8 +350,11 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
         if ref is not None:
             if not isinstance(ref, str) or not ref:
                 raise SceneError(f"{where}: '{key}' must be a file path")
-            if not resolve_data_path(ref, base_dir).is_file():
+            path = resolve_data_path(ref, base_dir)
+            if not path.is_file():
                 raise SceneError(f"{where}: {key} file '{ref}' not found (relative paths are relative to the scene file)")
+            if key == "urdf":
+                _check_urdf(path, where)
     if "position" not in item:
         raise SceneError(f"{where}: missing 'position' [x, y] or [x, y, z] in metres (robot base frame)")
     position = _number_list(item["position"], (2, 3), "position", where)
@@ -344,7 +364,8 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
         q = np.array(_number_list(item["orientation"], (4,), "orientation", where))
         if np.linalg.norm(q) < 1e-6:
             raise SceneError(f"{where}: 'orientation' must be a non-zero quaternion [x, y, z, w]")
-        orientation = tuple(float(v) for v in q / np.linalg.norm(q))
+        norm = float(np.linalg.norm(q))
+        orientation = tuple(float(v) for v in (q if abs(norm - 1.0) < 1e-9 else q / norm))  # exact round trip
     else:
         yaw = item.get("yaw", 0.0)
         if not isinstance(yaw, (int, float)) or isinstance(yaw, bool) or not math.isfinite(yaw):
