@@ -235,29 +235,27 @@ class ArmKinematics:
         """
         qs = np.atleast_2d(np.asarray(qs, dtype=float))
         n = qs.shape[0]
-        placements = []
-        joints = []
-        for name in frames:
+        groups: dict[int, list[tuple[int, np.ndarray]]] = {}
+        for k, name in enumerate(frames):
             if not self.model.existFrame(name):
                 raise PlanningError("bad_input", f"frame {name!r} is not in the robot model")
             f = self.model.frames[self.model.getFrameId(name)]
-            joints.append(f.parentJoint)
-            placements.append(f.placement.homogeneous)
-        c, s = np.cos(qs)[:, :, None], np.sin(qs)[:, :, None]
-        # M_joint @ Rz(q): only the first two columns of the placement change.
-        M = self._joint_placements
-        local = np.broadcast_to(M, (n, 6, 4, 4)).copy()
-        local[..., 0] = M[None, :, :, 0] * c + M[None, :, :, 1] * s
-        local[..., 1] = M[None, :, :, 1] * c - M[None, :, :, 0] * s
-        world = [None, local[:, 0]]
-        for i in range(1, 6):
-            world.append(world[-1] @ local[:, i])
+            groups.setdefault(f.parentJoint, []).append((k, f.placement.homogeneous[:, 3]))
+        c, s = np.cos(qs), np.sin(qs)
         out = np.empty((n, len(frames), 3))
-        for k, (jid, P) in enumerate(zip(joints, placements)):
-            if jid == 0:
-                out[:, k] = P[:3, 3]
-            else:
-                out[:, k] = world[jid][:, :3, :3] @ P[:3, 3] + world[jid][:, :3, 3]
+        if 0 in groups:
+            for k, point in groups[0]:
+                out[:, k] = point[:3]
+        world = np.broadcast_to(np.eye(4), (n, 4, 4))
+        for i in range(6):
+            world = world @ self._joint_placements[i]
+            # Right-multiplying by Rz(q) mixes only the first two columns.
+            x, y = world[:, :, 0].copy(), world[:, :, 1]
+            world[:, :, 0] = x * c[:, i, None] + y * s[:, i, None]
+            world[:, :, 1] = y * c[:, i, None] - x * s[:, i, None]
+            if i + 1 in groups:
+                ks, points = zip(*groups[i + 1])
+                out[:, list(ks)] = (world[:, :3, :] @ np.stack(points, axis=1)).transpose(0, 2, 1)
         return out
 
     # ------------------------------------------------------------------ inverse kinematics
