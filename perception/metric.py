@@ -113,3 +113,17 @@ def is_grasp_correct(predicted: Grasp2D | GraspRectangle, ground_truth: Iterable
                      angle_threshold: float = ANGLE_THRESHOLD, iou_threshold: float = IOU_THRESHOLD) -> bool:
     """The rectangle metric: angle within 30 degrees (mod pi) and IoU > 0.25 against any ground truth."""
     return max_iou(predicted, ground_truth, angle_threshold) > iou_threshold
+
+
+def rectangles_from_array(rows: np.ndarray) -> list[GraspRectangle]:
+    """Rectangles from an (N, 5) array of (u, v, angle, opening, jaw) rows (pixels, rad)."""
+    rows = np.asarray(rows, dtype=np.float64).reshape(-1, 5)
+    return [GraspRectangle.from_center((u, v), angle, opening, jaw) for u, v, angle, opening, jaw in rows]
+
+
+def grasp_matches(predicted: Grasp2D | GraspRectangle, ground_truth, angle_threshold: float = ANGLE_THRESHOLD,
+                  iou_threshold: float = IOU_THRESHOLD) -> bool:
+    """is_grasp_correct for ground truth given as GraspRectangles or an (N, 5) (u, v, angle, opening, jaw) array."""
+    if isinstance(ground_truth, np.ndarray):
+        ground_truth = rectangles_from_array(ground_truth)
+    return is_grasp_correct(predicted, ground_truth, angle_threshold, iou_threshold)

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from perception.metric import GraspRectangle, angle_difference, is_grasp_correct, max_iou
+from perception.metric import GraspRectangle, angle_difference, grasp_matches, is_grasp_correct, max_iou
 from perception.types import Grasp2D
 
 
@@ -73,3 +73,9 @@ def test_prediction_counts_if_any_ground_truth_matches():
     hit = Grasp2D((31.0, 29.0), math.radians(40), 30.0, 0.8)  # jaw 15 = width / 2
     assert is_grasp_correct(hit, gts)
     assert not is_grasp_correct(Grasp2D((60.0, 60.0), math.radians(45), 30.0, 0.8), gts)
+
+
+def test_grasp_matches_takes_ground_truth_as_an_array_of_rows():
+    rows = np.array([[30.0, 30.0, math.radians(45), 30.0, 15.0], [100.0, 100.0, 0.0, 20.0, 10.0]])
+    assert grasp_matches(Grasp2D((31.0, 29.0), math.radians(40), 30.0, 0.8), rows)
+    assert not grasp_matches(Grasp2D((31.0, 29.0), math.radians(-40), 30.0, 0.8), rows)
