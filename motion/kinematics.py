@@ -19,6 +19,7 @@ TCP frame has x = approach, y = closing; :func:`tcp_from_grasp` converts.
 from __future__ import annotations
 
 import math
+import threading
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
@@ -96,7 +97,10 @@ class IKSettings:
 
 
 class ArmKinematics:
-    """Kinematics of the arm: :meth:`fk`, :meth:`ik`, :meth:`ik_grasp`, batched :meth:`frame_positions`."""
+    """Kinematics of the arm: :meth:`fk`, :meth:`ik`, :meth:`ik_grasp`, batched :meth:`frame_positions`.
+
+    Safe to share between threads: one lock guards the Pinocchio data buffer.
+    """
 
     def __init__(self, description: RobotDescription | None = None, settings: IKSettings | None = None):
         self.description = description or load_description()
@@ -119,9 +123,13 @@ class ArmKinematics:
         if self._joint_ids != list(range(1, 7)):
             raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: arm joints are not the model's serial chain 1..6")
         self._idx_q = np.array([self.model.joints[j].idx_q for j in self._joint_ids])
-        self._q_revolute = self._idx_q[~self._continuous]
-        self._q_cos = self._idx_q[self._continuous]
-        self._q_sin = self._q_cos + 1
+        recipe: list = [None] * self.model.nq
+        for i, idx in enumerate(self._idx_q):
+            if self._continuous[i]:
+                recipe[idx], recipe[idx + 1] = (math.cos, i), (math.sin, i)
+            else:
+                recipe[idx] = (float, i)
+        self._q_recipe = tuple(recipe)
 
         ee_id = self.model.getFrameId(self.description.end_effector_frame)
         ee = self.model.frames[ee_id]
@@ -134,6 +142,7 @@ class ArmKinematics:
             placement = tip.placement * pin.SE3(np.eye(3), FINGERTIP_IN_DISTAL_LINK)
             self.model.addFrame(pin.Frame(f"fingertip_{k}", tip.parentJoint, tip_id, placement, pin.FrameType.OP_FRAME))
         self.data = self.model.createData()
+        self._lock = threading.RLock()
         self._tcp_placement = tcp_placement
 
         self.limits = self._read_limits(urdf)
@@ -142,6 +151,9 @@ class ArmKinematics:
         # Clip bounds for the solver: continuous joints are free while iterating and unwrapped afterwards.
         self._clip_lower = np.where(self._continuous, -np.inf, self.limits.lower)
         self._clip_upper = np.where(self._continuous, np.inf, self.limits.upper)
+        self._continuous_ranges = tuple(
+            (int(i), float(self.limits.lower[i]), float(self.limits.upper[i])) for i in np.flatnonzero(self._continuous)
+        )
         # Joint placements and frame placements as plain arrays, for batched forward kinematics.
         self._joint_placements = np.stack([self.model.jointPlacements[j].homogeneous for j in self._joint_ids])
         shoulder = self.model.jointPlacements[self._joint_ids[0]].translation
@@ -183,12 +195,10 @@ class ArmKinematics:
 
     def pin_q(self, q6: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Pinocchio configuration (nq = 9) of 6 joint angles (written into ``out`` when given)."""
-        q6 = np.asarray(q6, dtype=float)
         q = np.empty(self.model.nq) if out is None else out
-        cont = self._continuous
-        q[self._q_revolute] = q6[~cont]
-        q[self._q_cos] = np.cos(q6[cont])
-        q[self._q_sin] = np.sin(q6[cont])
+        angles = np.asarray(q6, dtype=float).tolist()
+        # Six scalars: Python's math beats numpy's per-call overhead in the IK inner loop.
+        q[:] = [f(angles[j]) for f, j in self._q_recipe]
         return q
 
     def angles(self, q_pin: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
@@ -215,15 +225,17 @@ class ArmKinematics:
     # ------------------------------------------------------------------ forward kinematics
     def fk(self, q: np.ndarray) -> np.ndarray:
         """4x4 T_base_tcp for 6 joint angles."""
-        pin.forwardKinematics(self.model, self.data, self.pin_q(q))
-        return pin.updateFramePlacement(self.model, self.data, self.tcp_frame).homogeneous
+        with self._lock:
+            pin.forwardKinematics(self.model, self.data, self.pin_q(q))
+            return pin.updateFramePlacement(self.model, self.data, self.tcp_frame).homogeneous
 
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """4x4 pose in the base frame of any model frame (link, joint, ``tcp``, ``fingertip_k``)."""
         if not self.model.existFrame(frame):
             raise PlanningError("bad_input", f"frame {frame!r} is not in the robot model")
-        pin.forwardKinematics(self.model, self.data, self.pin_q(q))
-        return pin.updateFramePlacement(self.model, self.data, self.model.getFrameId(frame)).homogeneous
+        with self._lock:
+            pin.forwardKinematics(self.model, self.data, self.pin_q(q))
+            return pin.updateFramePlacement(self.model, self.data, self.model.getFrameId(frame)).homogeneous
 
     def frame_positions(self, qs: np.ndarray, frames: tuple[str, ...]) -> np.ndarray:
         """Positions (N, len(frames), 3) of model frames for N configurations (N, 6) at once.
@@ -261,6 +273,10 @@ class ArmKinematics:
     # ------------------------------------------------------------------ inverse kinematics
     def _solve(self, target: pin.SE3, theta0: np.ndarray, clip: bool) -> tuple[bool, np.ndarray, int, float]:
         """Damped least squares on the local SE(3) log error, one seed."""
+        with self._lock:
+            return self._iterate(target, theta0, clip)
+
+    def _iterate(self, target: pin.SE3, theta0: np.ndarray, clip: bool) -> tuple[bool, np.ndarray, int, float]:
         st = self.settings
         model, data, tcp = self.model, self.data, self.tcp_frame
         lo, hi = self._clip_lower, self._clip_upper
@@ -330,7 +346,7 @@ class ArmKinematics:
         ok, theta, its, err = self._solve(target, q_seed, clip=True)
         if ok:
             # Small steps from a near seed stay on the seed's turn: unwrap only when a joint left its range.
-            inside = np.all(np.abs(theta[self._continuous]) <= self.limits.upper[self._continuous])
+            inside = all(lo <= theta[i] <= hi for i, lo, hi in self._continuous_ranges)
             return IKResult(True, theta if inside else self.unwrap(theta, q_seed), "", its, err)
         free, _, more, _ = self._solve(target, q_seed, clip=False)
         return IKResult(False, self.unwrap(theta, q_seed), "joint_limits" if free else "no_convergence", its + more, err)

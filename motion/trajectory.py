@@ -130,7 +130,7 @@ def joint_space_trajectory(
     times_all, pos_all, vel_all = [np.zeros(1)], [waypoints[:1]], [np.zeros((1, waypoints.shape[1]))]
     t0 = 0.0
     for a, b in zip(waypoints[:-1], waypoints[1:]):
-        if np.allclose(a, b, atol=1e-12):
+        if float(np.max(np.abs(b - a))) <= 1e-12:
             continue
         traj = ruckig_segment(a, b, limits.velocity, limits.acceleration, limits.jerk)
         times = sample_times(traj.duration, period)[1:]
