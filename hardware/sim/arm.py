@@ -95,13 +95,13 @@ class SimArm:
             self._refuse("joint_limits", f"{self.joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
                                          f"is outside its limits [{lower[j]:.4f}, {upper[j]:.4f}] rad")
         if len(times) > 1:
-            implied = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
-            too_fast = implied > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
+            speed = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
             if velocities is not None:
-                too_fast |= np.abs(velocities[1:]) > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
+                speed = np.maximum(speed, np.abs(velocities[1:]))
+            too_fast = speed > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
             if np.any(too_fast):
                 i, j = np.argwhere(too_fast)[0]
-                self._refuse("velocity_limits", f"{self.joint_names[j]} moves at {implied[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
+                self._refuse("velocity_limits", f"{self.joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
                                                 f"its limit is {self.limits.velocity[j]:.3f} rad/s")
         measured = self.joint_positions()
         turns = np.where(self._continuous, np.round((measured - positions[0]) / (2.0 * math.pi)), 0.0)

@@ -122,10 +122,10 @@ def _banana() -> list[Part]:
     step = 2.0 * half_span / segments
     for i in range(segments):
         theta = -half_span + (i + 0.5) * step
-        radius = 0.012 if i in (0, segments - 1) else 0.016
+        radius = 0.015 if i in (0, segments - 1) else 0.019
         chord = 2.0 * bend_radius * math.sin(step / 2.0)
         parts.append(Part("capsule", (radius, chord),
-                          (bend_radius * math.sin(theta), bend_radius * (1.0 - math.cos(theta)), 0.016),
+                          (bend_radius * math.sin(theta), bend_radius * (1.0 - math.cos(theta)), 0.019),
                           (0.0, HALF_PI, theta)))
     return parts
 
@@ -170,11 +170,12 @@ MODELS: dict[str, ObjectModel] = {
     "crocodile": ObjectModel(tuple(_crocodile()), 0.05, (0.15, 0.45, 0.15, 1.0), ANIMAL_SCALES),
     "turtle": ObjectModel(tuple(_turtle()), 0.06, (0.10, 0.60, 0.60, 1.0), ANIMAL_SCALES),
     "dinosaur": ObjectModel(tuple(_dinosaur()), 0.05, (0.55, 0.25, 0.70, 1.0), ANIMAL_SCALES),
-    "banana": ObjectModel(tuple(_banana()), 0.12, (0.95, 0.82, 0.25, 1.0), PRODUCE_SCALES),
-    "mango": ObjectModel(tuple(_mango()), 0.15, (0.95, 0.50, 0.10, 1.0), PRODUCE_SCALES),
+    "banana": ObjectModel(tuple(_banana()), 0.08, (0.95, 0.82, 0.25, 1.0), PRODUCE_SCALES),
+    "mango": ObjectModel(tuple(_mango()), 0.11, (0.95, 0.50, 0.10, 1.0), PRODUCE_SCALES),
     "lemon": ObjectModel(tuple(_lemon()), 0.09, (0.85, 0.95, 0.20, 1.0), PRODUCE_SCALES),
-    # A 10-sided collision ring keeps contacts cheap (16 segments made each physics step 8x slower); it looks round.
-    "tape": ObjectModel(tuple(_tape(10)), 0.07, (0.93, 0.91, 0.83, 1.0), PRODUCE_SCALES, visual_parts=tuple(_tape(24))),
+    # A 10-sided collision ring keeps contacts cheap (16 segments made each physics step 8x slower); the looks
+    # use 16, pybullet's limit of shapes per visual shape array (more are silently dropped).
+    "tape": ObjectModel(tuple(_tape(10)), 0.07, (0.93, 0.91, 0.83, 1.0), PRODUCE_SCALES, visual_parts=tuple(_tape(16))),
     "bottle": ObjectModel(tuple(_bottle()), 0.10, (0.15, 0.35, 0.85, 1.0), PRODUCE_SCALES),
     "box": ObjectModel(tuple(_box()), 0.10, (0.80, 0.15, 0.15, 1.0), PRODUCE_SCALES),
 }

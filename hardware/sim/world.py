@@ -19,6 +19,7 @@ from hardware.robot_description import load_description
 GRAVITY = 9.81  # m/s^2
 TABLE_THICKNESS = 0.05  # m
 TABLE_RGBA = (0.55, 0.55, 0.55, 1.0)
+PACING_SLACK_S = 0.1  # realtime mode: simulated time may lag the wall clock this much before pacing restarts
 
 
 class SimWorld:
@@ -106,6 +107,9 @@ class SimWorld:
         ahead = (self.now() - self._sim_start) - (time.monotonic() - self._wall_start)
         if ahead > 0:
             time.sleep(ahead)
+        elif ahead < -PACING_SLACK_S:
+            # The caller paused (e.g. perception); start pacing afresh instead of racing to catch up.
+            self._wall_start, self._sim_start = time.monotonic(), self.now()
 
     def close(self) -> None:
         if self._connected:

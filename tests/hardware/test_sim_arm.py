@@ -91,3 +91,11 @@ def test_stop_mid_trajectory_leaves_the_arm_still(box_cell):
     box_cell.robot.advance(1.0)
     assert np.max(np.abs(arm.joint_positions() - settled)) < 1e-3
     assert np.max(np.abs(arm.joint_positions() - goal)) > 0.2
+
+
+def test_too_fast_trajectory_is_refused(box_cell):
+    arm = box_cell.robot.arm
+    goal = arm.joint_positions() + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.1])
+    with pytest.raises(HardwareError) as err:
+        arm.execute(smooth_trajectory(arm, goal, duration=0.05, rate=200.0))
+    assert err.value.reason == "velocity_limits"
