@@ -133,17 +133,18 @@ class ArmKinematics:
 
         ee_id = self.model.getFrameId(self.description.end_effector_frame)
         ee = self.model.frames[ee_id]
-        self._wrist_joint = ee.parentJoint
         tcp_placement = ee.placement * pin.SE3(self.description.T_end_effector_tcp)
         self.tcp_frame = self.model.addFrame(pin.Frame("tcp", ee.parentJoint, ee_id, tcp_placement, pin.FrameType.OP_FRAME))
         for k in (1, 2):
-            tip_id = self.model.getFrameId(f"j2s6s200_link_finger_tip_{k}")
+            tip_link = f"j2s6s200_link_finger_tip_{k}"
+            if not self.model.existFrame(tip_link):
+                raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: finger link {tip_link} not found")
+            tip_id = self.model.getFrameId(tip_link)
             tip = self.model.frames[tip_id]
             placement = tip.placement * pin.SE3(np.eye(3), FINGERTIP_IN_DISTAL_LINK)
             self.model.addFrame(pin.Frame(f"fingertip_{k}", tip.parentJoint, tip_id, placement, pin.FrameType.OP_FRAME))
         self.data = self.model.createData()
         self._lock = threading.RLock()
-        self._tcp_placement = tcp_placement
 
         self.limits = self._read_limits(urdf)
         self.home = np.array(self.description.home, dtype=float)
@@ -154,10 +155,9 @@ class ArmKinematics:
         self._continuous_ranges = tuple(
             (int(i), float(self.limits.lower[i]), float(self.limits.upper[i])) for i in np.flatnonzero(self._continuous)
         )
-        # Joint placements and frame placements as plain arrays, for batched forward kinematics.
+        # Joint placements as plain arrays, for batched forward kinematics.
         self._joint_placements = np.stack([self.model.jointPlacements[j].homogeneous for j in self._joint_ids])
-        shoulder = self.model.jointPlacements[self._joint_ids[0]].translation
-        self._shoulder = np.asarray(shoulder, dtype=float)
+        self._shoulder = np.array(self.model.jointPlacements[self._joint_ids[0]].translation, dtype=float)
         # Upper bound of |TCP - joint 1 origin|: every link stretched in a line.
         self.reach = float(
             sum(np.linalg.norm(self.model.jointPlacements[j].translation) for j in self._joint_ids[1:])

@@ -28,7 +28,7 @@ import numpy as np
 from hardware.robot_description import load_description
 from hardware.types import JointTrajectory
 from motion.errors import PlanningError
-from motion.kinematics import ArmKinematics, tcp_from_grasp
+from motion.kinematics import ArmKinematics
 from motion.trajectory import MotionLimits, PathLimits, joint_space_trajectory, path_trajectory
 
 PHASES = ("pick", "lift", "place")
