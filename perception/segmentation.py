@@ -62,6 +62,8 @@ class SegmentationParams:
     foreground_height: float = 0.005  # above the plane: beyond the depth noise of the sensor
     edge_height: float = 0.006  # height step between neighbouring working pixels that cuts the graph
     edge_colour: float = 40.0  # RGB distance (sum over channels, 0-255 units) between neighbours that cuts the graph
+    crease_radius: int = 4  # working px: half the width of the creases looked for
+    crease_depth: float = 0.006  # m a crease lies below the surfaces on both sides of it
     click_radius: int = 3  # a click this close (working px) to an object still selects it
     wall_reach: int = 12  # how far (working px) a visible side wall can extend from the object's top
     footprint_margin: float = 0.002  # m added around the footprint when taking side walls back
@@ -71,9 +73,12 @@ class SegmentationParams:
     merge_brightness: float = 2.5  # brightness ratio between one object's parts (shading of facets and walls)
     merge_step: float = 0.012  # m height step across a boundary still counted as continuous
     merge_rise: float = 0.018  # m a merged part may stand above the prompted part (more: an object on top)
+    rise_continuity: float = 0.6  # boundary fraction without a step that lets a higher part join (a neck, a head)
     merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
-    occluder_height: float = 0.008  # m above the object: a part standing on it that may split it in pieces
+    occluder_height: float = 0.008  # m above the object: something standing on it; also the height tolerance of its pieces
+    occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
+    occluder_rounds: int = 2
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
     box_candidates: int = 4  # parts with most pixels in the box whose objects are compared with the box
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
@@ -100,6 +105,7 @@ class Segmenter:
         if self.params.scale < 1:
             raise PerceptionError("bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1")
         self._rng = np.random.default_rng(0)
+        self._crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.crease_radius + 1,) * 2)
 
     # ----------------------------------------------------------------- public
     def segment(self, frame: RGBDFrame, prompt: PointPrompt | BoxPrompt) -> TargetMask:
@@ -127,11 +133,11 @@ class Segmenter:
     def _prepare(self, frame: RGBDFrame) -> "_Scene":
         p = self.params
         s = p.scale
-        depth = np.ascontiguousarray(frame.depth[::s, ::s], dtype=np.float32)
+        depth = _subsample(np.asarray(frame.depth, dtype=np.float32), s)
         depth[~np.isfinite(depth)] = 0.0
         # A 3x3 median removes sensor holes and single-pixel spikes but keeps depth steps sharp.
         depth = cv2.medianBlur(depth, 3)
-        rgb = cv2.medianBlur(np.ascontiguousarray(frame.rgb[::s, ::s]), 3)
+        rgb = cv2.medianBlur(_subsample(np.asarray(frame.rgb), s), 3)
         valid = depth > 0
         depth[~valid] = np.nan
         K = np.asarray(frame.K, dtype=np.float64)
@@ -155,11 +161,15 @@ class Segmenter:
             h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
 
         foreground = h > p.foreground_height  # NaN compares False: no depth, no foreground
-        # Links between 4-neighbours: both in the foreground, depth-continuous, colour-similar.
-        link_x = _links(h[:, 1:], h[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & foreground[:, 1:] & foreground[:, :-1]
-        link_y = _links(h[1:], h[:-1], rgb[1:], rgb[:-1], p) & foreground[1:] & foreground[:-1]
+        # Creases (the height dips between two rounded objects that touch) separate objects of one colour.
+        filled = np.where(foreground, h, np.float32(0.0))
+        crease = cv2.morphologyEx(filled, cv2.MORPH_BLACKHAT, self._crease_kernel) > p.crease_depth
+        nodes = foreground & ~crease
+        # Links between 4-neighbours: both nodes, depth-continuous, colour-similar.
+        link_x = _links(h[:, 1:], h[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & nodes[:, 1:] & nodes[:, :-1]
+        link_y = _links(h[1:], h[:-1], rgb[1:], rgb[:-1], p) & nodes[1:] & nodes[:-1]
         graph = np.zeros((2 * depth.shape[0] - 1, 2 * depth.shape[1] - 1), np.uint8)
-        graph[0::2, 0::2] = foreground
+        graph[0::2, 0::2] = nodes
         graph[0::2, 1::2] = link_x
         graph[1::2, 0::2] = link_y
         count, labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
@@ -222,7 +232,7 @@ class Segmenter:
         (a click on a speck at an object's edge means the object)."""
         r = self.params.click_radius
         i0, j0 = max(0, i - r), max(0, j - r)
-        window = scene.foreground[i0 : i + r + 1, j0 : j + r + 1]
+        window = scene.parts.labels[i0 : i + r + 1, j0 : j + r + 1] > 0
         ii, jj = np.nonzero(window)
         if ii.size == 0:
             return None
@@ -232,81 +242,96 @@ class Segmenter:
         return int(ii[k]), int(jj[k])
 
     def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int]) -> "_Region":
-        """The object that part ``label`` belongs to: its parts merged, side walls taken back."""
+        """The object that part ``label`` belongs to: its parts merged, pieces split off by things
+        standing on it joined, side walls taken back."""
+        p = self.params
         parts = scene.parts
-        member = np.zeros(parts.count, np.uint8)
-        member[list(self._merge_parts(parts, label))] = 1
-        whole = member[parts.labels]
+        growth = _Growth(parts, label)
+        self._merge_parts(parts, growth, [label])
+        rows, cols = parts.labels.shape
+        for _ in range(p.occluder_rounds):
+            whole = growth.member[parts.labels]
+            j, i, w, h = cv2.boundingRect(whole)
+            r = p.occluder_reach
+            i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
+            found = self._pieces_behind_occluders(scene, growth, whole[i0:i1, j0:j1], (i0, i1, j0, j1), seed)
+            if not found:
+                break
+            for b in found:
+                growth.add(b)
+            self._merge_parts(parts, growth, found)
+        whole = growth.member[parts.labels]
         j, i, w, h = cv2.boundingRect(whole)
-        r = self.params.wall_reach
-        rows, cols = whole.shape
+        r = p.wall_reach
         i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
         region = _Region(whole[i0:i1, j0:j1].astype(bool), i0, j0)
         return self._take_walls(scene, region, seed)
 
-    def _merge_parts(self, parts: "_Parts", seed: int) -> set[int]:
-        """Grow from one part over neighbouring parts of the same object.
+    def _pieces_behind_occluders(self, scene: "_Scene", growth: "_Growth", inner: np.ndarray, window, seed) -> list[int]:
+        """Parts of the object's colour at its height that the object reaches only across pixels standing
+        higher than it (other objects lying on it)."""
+        p = self.params
+        parts = scene.parts
+        i0, i1, j0, j1 = window
+        chroma = growth.rgb_sum / growth.rgb_sum.sum()
+        brightness = growth.rgb_sum.sum() / growth.area
+        like = (
+            (np.abs(parts.chroma - chroma).sum(axis=1) <= p.merge_chroma)
+            & (parts.brightness >= brightness / p.merge_brightness)
+            & (parts.brightness <= brightness * p.merge_brightness)
+            & (np.abs(parts.mean_h - growth.ref) <= p.occluder_height)
+            & (parts.area >= 3)
+            & (growth.member == 0)
+        )
+        like[0] = False
+        if not np.any(like):
+            return []
+        labels = parts.labels[i0:i1, j0:j1]
+        candidate = like[labels]
+        if not np.any(candidate):
+            return []
+        higher = scene.height[i0:i1, j0:j1] > growth.ref + p.occluder_height
+        passable = (inner.astype(bool) | higher | candidate).astype(np.uint8)
+        fill = np.zeros((passable.shape[0] + 2, passable.shape[1] + 2), np.uint8)
+        cv2.floodFill(passable, fill, (seed[1] - j0, seed[0] - i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+        reached = fill[1:-1, 1:-1].astype(bool) & candidate
+        return [int(b) for b in np.unique(labels[reached])]
+
+    def _merge_parts(self, parts: "_Parts", growth: "_Growth", frontier: list[int]) -> None:
+        """Grow over neighbouring parts of the same object.
 
         A neighbour joins when its colour matches in chromaticity (shading changes brightness, not
         chromaticity), the boundary between them is partly depth-continuous, and it neither stands
         well above the seed part (an object on top) nor, being a large flat surface, lies well below
-        it (the object underneath). Pieces of the object split apart by something standing on it are
-        joined across that occluder when they lie at the seed part's height.
+        it (the object underneath); small steep parts reached by climbing are the walls of something
+        standing on the object and stay out.
         """
         p = self.params
-        ref = parts.mean_h[seed]
-        region = {seed}
-        rgb_sum, area = parts.rgb_sum[seed].copy(), int(parts.area[seed])
-        frontier = [seed]
-        tried_occluders: set[int] = set()
-        while True:
-            while frontier:
-                a = frontier.pop()
-                for b, (_, rise, continuity) in parts.neighbours(a).items():
-                    if b in region or continuity <= 0.25 or not self._joins(parts, rgb_sum, area, ref, b):
-                        continue
-                    if parts.area[b] < p.merge_flat_area and rise > p.edge_height:
-                        continue  # climbing a wall: the side of something standing on the object
-                    region.add(b)
-                    rgb_sum += parts.rgb_sum[b]
-                    area += int(parts.area[b])
-                    frontier.append(b)
-            # Pieces on the far side of something standing on the object.
-            for a in list(region):
-                for o, (_, rise, _) in parts.neighbours(a).items():
-                    if o in region or o in tried_occluders or parts.mean_h[o] <= ref + p.occluder_height or rise <= 0:
-                        continue
-                    tried_occluders.add(o)
-                    for b in parts.neighbours(o):
-                        if (
-                            b not in region
-                            and abs(parts.mean_h[b] - ref) <= p.occluder_height
-                            and parts.area[b] >= 3
-                            and self._joins(parts, rgb_sum, area, ref, b)
-                        ):
-                            region.add(b)
-                            rgb_sum += parts.rgb_sum[b]
-                            area += int(parts.area[b])
-                            frontier.append(b)
-            if not frontier:
-                return region
+        frontier = list(frontier)
+        while frontier:
+            a = frontier.pop()
+            for b, (_, rise, continuity) in parts.neighbours(a).items():
+                if growth.member[b] or continuity <= 0.25 or not self._joins(parts, growth, b):
+                    continue
+                if parts.mean_h[b] > growth.ref + p.merge_rise and continuity < p.rise_continuity:
+                    continue  # well above the object behind a depth step: something standing on it
+                if parts.area[b] < p.merge_flat_area and rise > p.edge_height:
+                    continue  # climbing a wall: the side of something standing on the object
+                growth.add(b)
+                frontier.append(b)
 
-    def _joins(self, parts: "_Parts", rgb_sum: np.ndarray, area: int, ref: float, b: int) -> bool:
+    def _joins(self, parts: "_Parts", growth: "_Growth", b: int) -> bool:
         p = self.params
-        total = rgb_sum.sum()
-        other = parts.rgb_sum[b]
-        other_total = other.sum()
-        if total <= 0 or other_total <= 0:
+        if parts.brightness[b] <= 0:
             return False
-        if np.abs(rgb_sum / total - other / other_total).sum() > p.merge_chroma * (2.0 if parts.area[b] <= 2 else 1.0):
+        chroma = growth.rgb_sum / growth.rgb_sum.sum()
+        if np.abs(chroma - parts.chroma[b]).sum() > p.merge_chroma * (2.0 if parts.area[b] <= 2 else 1.0):
             return False
-        ratio = (other_total / parts.area[b]) / (total / area)
+        ratio = parts.brightness[b] / (growth.rgb_sum.sum() / growth.area)
         if not (1.0 / p.merge_brightness <= ratio <= p.merge_brightness):
             return False
         h = parts.mean_h[b]
-        if h > ref + p.merge_rise:
-            return False
-        return not (parts.area[b] >= p.merge_flat_area and h < ref - p.merge_drop)
+        return not (parts.area[b] >= p.merge_flat_area and h < growth.ref - p.merge_drop)
 
     def _box_region(self, scene: "_Scene", prompt: BoxPrompt) -> "_Region":
         p = self.params
@@ -422,11 +447,21 @@ class Segmenter:
         return 0.5 * max(0.0, agreement) + 0.5 * solidity
 
     def _to_camera_resolution(self, region: "_Region", height: int, width: int) -> np.ndarray:
+        """The camera-resolution mask. Working pixel j sampled camera pixel s*j, so camera pixel x lies at
+        working coordinate x / s: interpolate there (a plain repeat would shift the mask by half a block)."""
         s = self.params.scale
         mask = np.zeros((height, width), bool)
-        block = np.repeat(np.repeat(region.mask, s, axis=0), s, axis=1) if s > 1 else region.mask
-        block = block[: height - region.i0 * s, : width - region.j0 * s]
-        mask[region.i0 * s : region.i0 * s + block.shape[0], region.j0 * s : region.j0 * s + block.shape[1]] = block
+        if s == 1:
+            mask[region.rows, region.cols] = region.mask
+            return mask
+        u0, v0 = region.j0 * s, region.i0 * s
+        u1, v1 = min(width, (region.j0 + region.mask.shape[1]) * s), min(height, (region.i0 + region.mask.shape[0]) * s)
+        to_working = np.array([[1.0 / s, 0.0, 0.0], [0.0, 1.0 / s, 0.0]])
+        block = cv2.warpAffine(
+            region.mask.astype(np.float32), to_working, (u1 - u0, v1 - v0),
+            flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_CONSTANT,
+        )
+        mask[v0:v1, u0:u1] = block >= 0.5
         return mask
 
 
@@ -476,6 +511,23 @@ class _Scene:
     scale: int
 
 
+class _Growth:
+    """The parts merged so far into one object, with their colour sum, pixel count and reference height."""
+
+    def __init__(self, parts: "_Parts", seed: int):
+        self.parts = parts
+        self.member = np.zeros(parts.count, np.uint8)
+        self.member[seed] = 1
+        self.rgb_sum = parts.rgb_sum[seed].copy()
+        self.area = int(parts.area[seed])
+        self.ref = float(parts.mean_h[seed])
+
+    def add(self, b: int) -> None:
+        self.member[b] = 1
+        self.rgb_sum += self.parts.rgb_sum[b]
+        self.area += int(self.parts.area[b])
+
+
 class _Parts:
     """The graph's components ("parts": pieces of surface of one colour without depth steps) with their
     pixel count, colour sum, mean height, and the boundaries between them."""
@@ -488,6 +540,9 @@ class _Parts:
         colours = rgb.reshape(-1, 3)[where].astype(np.float64)
         self.rgb_sum = np.stack([np.bincount(flat, colours[:, c], minlength=count) for c in range(3)], axis=1)
         self.mean_h = np.bincount(flat, h.ravel()[where], minlength=count) / np.maximum(self.area, 1)
+        totals = self.rgb_sum.sum(axis=1)
+        self.chroma = self.rgb_sum / np.maximum(totals, 1e-9)[:, None]
+        self.brightness = totals / np.maximum(self.area, 1)
         # Boundary pixel pairs between two different parts, ordered (low label, high label).
         pairs = []
         for a, b, ha, hb in ((labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]), (labels[:-1], labels[1:], h[:-1], h[1:])):
@@ -602,6 +657,17 @@ def _check_prompt(prompt, width: int, height: int) -> None:
     raise PerceptionError(
         "bad_prompt", f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"
     )
+
+
+def _subsample(image: np.ndarray, s: int) -> np.ndarray:
+    """image[::s, ::s] as a contiguous array (camera pixel (s*j, s*i) becomes working pixel (j, i))."""
+    if s == 1:
+        return np.ascontiguousarray(image)
+    height, width = image.shape[:2]
+    if height % s == 0 and width % s == 0:
+        # Nearest-neighbour resizing by an exact 1/s picks the same pixels, faster than a strided copy.
+        return cv2.resize(image, (width // s, height // s), interpolation=cv2.INTER_NEAREST)
+    return np.ascontiguousarray(image[::s, ::s])
 
 
 def _window(array: np.ndarray, rows: slice, cols: slice) -> np.ndarray:

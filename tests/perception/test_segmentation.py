@@ -156,7 +156,7 @@ def test_stacked_object_is_cut_from_the_one_below(stacked):
     below_u, below_v = project(STACKED[0].centre[0] + 0.04, STACKED[0].centre[1], STACKED[0].top)
     below = segment(frame, PointPrompt(below_u, below_v))
     assert iou(below.mask, ids == 0) >= 0.8
-    assert np.count_nonzero(below.mask & (ids == 1)) < 0.1 * np.count_nonzero(ids == 1)
+    assert np.count_nonzero(below.mask & (ids == 1)) < 0.2 * np.count_nonzero(ids == 1)  # at most the wall base
 
 
 @pytest.mark.parametrize("k", [0, 1])

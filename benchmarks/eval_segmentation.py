@@ -1,0 +1,127 @@
+"""Evaluate promptable segmentation on held-out rendered scenes.
+
+For every scene type (single, cluttered, stacked) and seed, the simulated workcell renders one
+camera frame; each object with enough visible pixels is prompted twice: a point prompt at its
+most interior visible pixel (where a user clicks) and a box prompt of its visible pixels'
+bounding box, jittered by a few pixels like a detector's box. Reported per (scene type, prompt
+type): mean mask IoU against the renderer's ground truth, and median / p90 latency of
+``Segmenter.segment``.
+
+The default seeds (1000...) are disjoint from the seeds the tests use (below 100).
+
+    /work/venv/bin/python benchmarks/eval_segmentation.py [--seeds 1000-1019] [--json out.json]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import cv2
+import numpy as np
+
+from perception.errors import PerceptionError
+from perception.segmentation import BoxPrompt, PointPrompt, Segmenter
+
+SCENES = ("single", "cluttered", "stacked")
+PROMPTS = ("point", "box")
+MIN_VISIBLE_PIXELS = 150  # objects hidden almost entirely are not fair prompts
+BOX_JITTER = 0.05  # fraction of the box size each side may move, like a detector's box
+
+
+def prompts_for(ids: np.ndarray, obj_id: int, rng: np.random.Generator):
+    """The point prompt (most interior visible pixel) and a jittered box prompt for one object."""
+    visible = (ids == obj_id).astype(np.uint8)
+    distance = cv2.distanceTransform(np.pad(visible, 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    v, u = np.unravel_index(int(np.argmax(distance)), distance.shape)
+    point = PointPrompt(float(u), float(v))
+    vv, uu = np.nonzero(visible)
+    u0, v0, u1, v1 = uu.min(), vv.min(), uu.max() + 1.0, vv.max() + 1.0
+    du, dv = BOX_JITTER * (u1 - u0), BOX_JITTER * (v1 - v0)
+    j = rng.uniform(-1, 1, 4) * (du, dv, du, dv)
+    h, w = ids.shape
+    box = BoxPrompt(
+        float(np.clip(u0 + j[0], 0, w - 1)), float(np.clip(v0 + j[1], 0, h - 1)),
+        float(np.clip(u1 + j[2], u0 + j[0] + 2, w)), float(np.clip(v1 + j[3], v0 + j[1] + 2, h)),
+    )
+    return {"point": point, "box": box}
+
+
+def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None, repeats: int = 3) -> dict:
+    """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures."""
+    from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+
+    segmenter = segmenter or Segmenter()
+    results = {}
+    for scene in scenes:
+        ious = {k: [] for k in PROMPTS}
+        times = {k: [] for k in PROMPTS}
+        failures = {k: 0 for k in PROMPTS}
+        for seed in seeds:
+            rng = np.random.default_rng(seed)
+            with SimWorkcell(scene=scene, seed=seed, depth_noise=True) as cell:
+                frame = cell.robot.camera.capture()
+                ids = cell.segmentation()
+                object_ids = [o.id for o in cell.objects]
+            for obj_id in object_ids:
+                truth = ids == obj_id
+                if np.count_nonzero(truth) < MIN_VISIBLE_PIXELS:
+                    continue
+                for kind, prompt in prompts_for(ids, obj_id, rng).items():
+                    mask = None
+                    for _ in range(repeats):
+                        t = time.perf_counter()
+                        try:
+                            mask = segmenter.segment(frame, prompt).mask
+                        except PerceptionError:
+                            mask = None
+                        times[kind].append(time.perf_counter() - t)
+                    if mask is None:
+                        failures[kind] += 1
+                        ious[kind].append(0.0)
+                        continue
+                    ious[kind].append(np.count_nonzero(mask & truth) / np.count_nonzero(mask | truth))
+        for kind in PROMPTS:
+            t_ms = np.array(times[kind]) * 1e3
+            results[f"{scene}/{kind}"] = {
+                "mean_iou": float(np.mean(ious[kind])) if ious[kind] else float("nan"),
+                "min_iou": float(np.min(ious[kind])) if ious[kind] else float("nan"),
+                "median_ms": float(np.median(t_ms)) if t_ms.size else float("nan"),
+                "p90_ms": float(np.percentile(t_ms, 90)) if t_ms.size else float("nan"),
+                "prompts": len(ious[kind]),
+                "failures": failures[kind],
+            }
+    return results
+
+
+def parse_seeds(text: str) -> list[int]:
+    if "-" in text:
+        first, last = (int(x) for x in text.split("-"))
+        return list(range(first, last + 1))
+    return [int(x) for x in text.split(",")]
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", default="1000-1019", help="held-out scene seeds: 'first-last' or 'a,b,c'")
+    parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
+    parser.add_argument("--repeats", type=int, default=3, help="timed runs per prompt")
+    parser.add_argument("--json", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    results = evaluate(parse_seeds(args.seeds), args.scenes, repeats=args.repeats)
+    print(f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'prompts':>8} {'failed':>7}")
+    for key, r in results.items():
+        scene, kind = key.split("/")
+        print(
+            f"{scene:<10} {kind:<6} {r['mean_iou']:>8.3f} {r['min_iou']:>8.3f} {r['median_ms']:>10.2f} {r['p90_ms']:>8.2f}"
+            f" {r['prompts']:>8d} {r['failures']:>7d}"
+        )
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"seeds": args.seeds, "results": results}, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
