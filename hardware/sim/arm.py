@@ -58,10 +58,6 @@ class SimArm:
         states = pybullet.getJointStates(self._body, self._joints, physicsClientId=self._world.client)
         return np.array([s[0] for s in states])
 
-    def joint_velocities(self) -> np.ndarray:
-        states = pybullet.getJointStates(self._body, self._joints, physicsClientId=self._world.client)
-        return np.array([s[1] for s in states])
-
     def _refuse(self, reason: str, message: str):
         raise HardwareError(reason, f"trajectory refused: {message}")
 

@@ -45,10 +45,11 @@ def resolve_scene(scene: str | Path | SceneSpec, seed: int) -> SceneSpec:
     """A scene name, a scene file path, or a SceneSpec -> SceneSpec."""
     if isinstance(scene, SceneSpec):
         return scene
-    if isinstance(scene, Path) or str(scene).lower().endswith(".json") or "/" in str(scene):
-        return load_scene_file(scene)
-    if scene in SCENE_NAMES:
+    if not isinstance(scene, Path) and scene in SCENE_NAMES:
         return build_scene_spec(str(scene), int(seed))
+    text = str(scene)
+    if isinstance(scene, Path) or text.lower().endswith(".json") or "/" in text or Path(text).is_file():
+        return load_scene_file(scene)
     raise SceneError(f"unknown scene '{scene}': use one of {', '.join(SCENE_NAMES)} or a scene file (.json)")
 
 

@@ -1,6 +1,4 @@
 """SimGripper: a box between the fingers is held, survives a lift, and held() confirms it."""
-import numpy as np
-
 from hardware.types import MotionState
 from tests.hardware.conftest import BOX_XY, run_until_done, smooth_trajectory, top_down_ik
 
