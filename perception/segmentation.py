@@ -46,7 +46,8 @@ class PointPrompt:
 
 @dataclass(frozen=True)
 class BoxPrompt:
-    """A box on the camera image, corners (u0, v0) top-left and (u1, v1) bottom-right, in pixels."""
+    """A box on the camera image, corners (u0, v0) top-left and (u1, v1) bottom-right, in pixels.
+    A box reaching past the image edge is clipped to the image; one entirely outside is a bad prompt."""
 
     u0: float
     v0: float
@@ -371,8 +372,10 @@ class Segmenter:
         return best
 
     def _working_box(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[float, float, float, float]:
+        """The box in working pixels, clipped to the image (a box may reach past the image edge)."""
         s = scene.scale
-        return (prompt.u0 / s, prompt.v0 / s, prompt.u1 / s, prompt.v1 / s)
+        rows, cols = scene.foreground.shape
+        return (max(0.0, prompt.u0 / s), max(0.0, prompt.v0 / s), min(float(cols), prompt.u1 / s), min(float(rows), prompt.v1 / s))
 
     # ------------------------------------------------------------ clean up
     def _take_walls(self, scene: "_Scene", region: "_Region", seed: tuple[int, int]) -> "_Region":
@@ -649,9 +652,9 @@ def _check_prompt(prompt, width: int, height: int) -> None:
             raise PerceptionError(
                 "bad_prompt", f"box prompt {corners} is empty: give (u0, v0, u1, v1) with u1 > u0 and v1 > v0"
             )
-        if prompt.u0 < 0 or prompt.v0 < 0 or prompt.u1 > width or prompt.v1 > height:
+        if prompt.u1 <= 0 or prompt.v1 <= 0 or prompt.u0 >= width or prompt.v0 >= height:
             raise PerceptionError(
-                "bad_prompt", f"box prompt {corners} reaches outside the {width}x{height} image: clip it to the image"
+                "bad_prompt", f"box prompt {corners} lies outside the {width}x{height} image: give a box on the image"
             )
         return
     raise PerceptionError(

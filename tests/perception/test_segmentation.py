@@ -195,8 +195,9 @@ def test_empty_table_box_is_no_object(touching):
         PointPrompt(-1, 10),
         PointPrompt(10, HEIGHT),
         PointPrompt(float("nan"), 10),
-        BoxPrompt(600, 10, 700, 50),
-        BoxPrompt(-5, 10, 40, 50),
+        BoxPrompt(650, 10, 700, 50),
+        BoxPrompt(-50, 10, -5, 50),
+        BoxPrompt(10, HEIGHT, 40, HEIGHT + 20),
         BoxPrompt(100, 100, 100, 150),
         BoxPrompt(120, 100, 110, 150),
         (100, 100),
@@ -208,6 +209,13 @@ def test_bad_prompts_are_rejected(touching, prompt):
         segment(frame, prompt)
     assert err.value.reason == "bad_prompt"
     assert "\n" not in str(err.value)
+
+
+def test_box_reaching_past_the_image_edge_is_clipped(touching):
+    frame, ids = touching
+    box = box_of(ids, 1)
+    result = segment(frame, BoxPrompt(box.u0, box.v0, WIDTH + 40.0, box.v1))
+    assert iou(result.mask, ids == 1) >= 0.8
 
 
 def test_fitted_plane_when_the_camera_pose_is_unknown(touching):
