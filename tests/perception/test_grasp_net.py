@@ -101,14 +101,17 @@ def _install_original_module(monkeypatch) -> type:
     return original
 
 
-def test_original_pickled_module_is_read_through_stubs_without_importing_its_classes(tmp_path, monkeypatch):
+@pytest.mark.filterwarnings("ignore:Couldn't retrieve source code")
+@pytest.mark.parametrize("zip_format", [True, False], ids=["zip", "legacy"])
+def test_original_pickled_module_is_read_through_stubs_without_importing_its_classes(tmp_path, monkeypatch,
+                                                                                      zip_format):
     original_cls = _install_original_module(monkeypatch)
     source = _random_bn_network(8, seed=3)
     model = original_cls(channel_size=8)
     model.load_state_dict(source.state_dict())
     model.dropout_flag = True  # plain attributes of the original module come along and are ignored
     path = tmp_path / "epoch_30_iou_0.97"
-    torch.save(model.eval(), path)
+    torch.save(model.eval(), path, _use_new_zipfile_serialization=zip_format)
     for name in ("inference.models.grconvnet3", "inference.models", "inference"):
         monkeypatch.delitem(sys.modules, name)  # the loader must not need (or import) the original code
 
