@@ -3,8 +3,15 @@
 Each loop iteration (one tick):
   1. handle every instruction line that arrived (acknowledge, queue, cancel, stop, ...);
   2. tick the tree once;
-  3. let 1/tick_hz seconds of robot time pass (the simulation steps its physics;
+  3. with ``reproducible``, wait for the worker jobs the leaves started (so
+     robot time does not depend on how fast this computer computes: a seed
+     gives the same run every time); the leaves themselves never block;
+  4. let 1/tick_hz seconds of robot time pass (the simulation steps its physics;
      a real robot's clock just runs, and ``pace`` sleeps to hold the tick rate).
+
+The simulation without real-time pacing runs reproducible; with ``--realtime``
+robot time follows the wall clock and perception takes the robot time it
+takes, as on the real arm.
 
 A ``cancel`` handled in step 1 pre-empts the cycle in step 2 of the same
 iteration (the cancel guard fails and the running stage is terminated, a
@@ -28,13 +35,17 @@ EXIT_OK = 0
 class Runner:
     """Drives one tree on one stack. Thread-safe entry points: ``submit``, ``end_of_input``, ``interrupt``."""
 
-    def __init__(self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = 30.0, pace: bool = False):
+    def __init__(
+        self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = 30.0, pace: bool = False,
+        reproducible: bool = True,
+    ):
         if tick_hz <= 0:
             raise ValueError(f"tick rate must be positive, got {tick_hz}")
         self.tree = tree
         self.stack = stack
         self.dt = 1.0 / tick_hz
         self.pace = pace
+        self.reproducible = reproducible
         self.inbox: queue.Queue = queue.Queue()
         self.closers: dict[str, Callable[[], None]] = {}  # client -> close its connection (TCP)
         self.quitting = False
@@ -66,6 +77,8 @@ class Runner:
         self.handle_inbox()
         self.tree.tick()
         self.ticks += 1
+        if self.reproducible:
+            self.stack.wait_for_work()
         self.stack.robot.advance(self.dt)
 
     @property

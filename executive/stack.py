@@ -7,7 +7,7 @@ work that must not block a tick (network inference, segmentation, planning).
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -69,6 +69,18 @@ class Stack:
 
     def __post_init__(self) -> None:
         self.events.clock = self.robot.now
+        self._pending: set[Future] = set()
+
+    def submit(self, fn: Callable, *args: Any) -> Future:
+        """Run ``fn(*args)`` on the worker thread (the leaves poll the future)."""
+        future = self.worker.submit(fn, *args)
+        self._pending.add(future)
+        future.add_done_callback(self._pending.discard)
+        return future
+
+    def wait_for_work(self) -> None:
+        """Block until every submitted job is done (the runner's reproducible simulated-time mode)."""
+        wait(list(self._pending))
 
     def close(self) -> None:
         """Stop the worker and release the robot."""

@@ -12,7 +12,9 @@ Conventions the leaves follow (py_trees idioms):
 """
 from __future__ import annotations
 
+import sys
 import time
+import traceback
 from concurrent.futures import Future
 from typing import Any, Callable
 
@@ -20,7 +22,19 @@ import py_trees
 from py_trees.common import Access, Status
 from py_trees.ports import BehaviourWithPorts
 
+from hardware.errors import HardwareError
+from motion.errors import PlanningError
+from perception.errors import PerceptionError
+
 REASON_KEY = "/reason"
+
+
+class StageError(Exception):
+    """What a worker job raised, as a reason code and one line (library errors keep their own reason)."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
 
 
 def stage_label(name: str) -> str:
@@ -80,15 +94,26 @@ class StageBehaviour(BehaviourWithPorts):
     # -- non-blocking work --------------------------------------------------------------------
     def start_work(self, fn: Callable, *args: Any) -> None:
         """Run ``fn(*args)`` on the stack's worker thread; ``work_done`` / ``work_result`` poll it."""
-        self._future = self.stack.worker.submit(fn, *args)
+        self._future = self.stack.submit(fn, *args)
 
     def work_done(self) -> bool:
         return self._future is not None and self._future.done()
 
     def work_result(self) -> Any:
-        """The job's return value; re-raises what the job raised."""
+        """The job's return value; what it raised comes back as StageError.
+
+        A library error keeps its reason code; anything else (a bug) becomes
+        ``internal_error`` with its traceback on stderr, so the cycle fails and
+        reports instead of the executive dying with the arm in motion.
+        """
         future, self._future = self._future, None
-        return future.result()
+        try:
+            return future.result()
+        except (PerceptionError, PlanningError, HardwareError) as exc:
+            raise StageError(exc.reason, str(exc)) from exc
+        except Exception as exc:
+            traceback.print_exception(exc, file=sys.stderr)
+            raise StageError("internal_error", f"{self.label}: {type(exc).__name__}: {exc}") from exc
 
     def drop_work(self) -> None:
         """Forget a job on pre-emption (a running job cannot be interrupted; its result is discarded)."""

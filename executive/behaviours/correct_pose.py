@@ -5,15 +5,19 @@ candidate as the network gave it, lifted the same way.
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import StageBehaviour, StageError
 from hardware.types import RGBDFrame
-from perception.correction import correct_grasp
+from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
-from perception.lift import lift_grasp
+from perception.lift import lift_grasp, pixels_for_distance
 from perception.types import Grasp2D, GraspPose, TargetMask
+
+REFERENCE_WIDTH_PX = 640  # image width the correction's pixel margin is given for
 
 _INPUTS = {
     "frame": PortInformation(RGBDFrame),
@@ -46,7 +50,7 @@ class _PoseStage(StageBehaviour):
             return Status.RUNNING
         try:
             outcome = self.work_result()
-        except PerceptionError as exc:
+        except StageError as exc:
             return self.fail(exc.reason, str(exc))
         return self._finish(outcome)
 
@@ -63,8 +67,18 @@ class CorrectPose(_PoseStage):
     INPUT_PORTS = _INPUTS
     OUTPUT_PORTS = _OUTPUTS
 
+    def _params(self, raw: Grasp2D, frame: RGBDFrame, mask: TargetMask) -> CorrectionParams:
+        """The stack's parameters for this image: the width bound is the gripper's opening in pixels at
+        the object, and the margin (given for the 640 px wide camera) scales with the image width."""
+        base = self.stack.correction_params
+        try:
+            max_width_px = pixels_for_distance(frame, raw.center, self.stack.robot.gripper.max_opening, mask)
+        except PerceptionError:
+            max_width_px = base.max_width_px
+        return replace(base, max_width_px=max_width_px, margin_px=base.margin_px * frame.width / REFERENCE_WIDTH_PX)
+
     def _pose(self, raw: Grasp2D, frame: RGBDFrame, mask: TargetMask):
-        result = correct_grasp(raw, mask, self.stack.correction_params)
+        result = correct_grasp(raw, mask, self._params(raw, frame, mask))
         try:
             raw_pose = self._lift(raw, frame, mask)  # for the report: where the uncorrected grasp would have gone
         except PerceptionError:

@@ -8,16 +8,18 @@ from executive.behaviours.base import StageBehaviour
 
 
 class GraspVerify(StageBehaviour):
-    """Waits ``settle_s`` of robot time (a slipping object needs a moment to fall), then asks the gripper.
+    """Waits ``settle_s`` of robot time (a slipping object needs a moment to fall) and for the
+    fingers to come to rest (at most ``timeout_s``), then asks the gripper.
 
-    Fails with ``empty_grasp`` (fingers closed on nothing) or ``grasp_slipped``
-    (no longer holding).
+    Fails with ``empty_grasp`` (fingers closed on nothing), ``grasp_slipped``
+    (no longer holding) or ``gripper_unsettled`` (the fingers never came to rest).
     """
 
     STAGE = "grasp_verify"
     INPUT_PORTS = {
         "settle_s": PortInformation(float, description="robot seconds to wait before checking", default_value=0.3),
         "min_opening": PortInformation(float, description="m; a closer grip holds nothing", default_value=0.004),
+        "timeout_s": PortInformation(float, description="robot seconds to wait for the fingers to rest", default_value=2.0),
     }
     OUTPUT_PORTS: dict = {}
 
@@ -25,9 +27,14 @@ class GraspVerify(StageBehaviour):
         self._t0 = self.stack.robot.now()
 
     def update(self) -> Status:
-        if self.stack.robot.now() - self._t0 < self.get_input("settle_s"):
+        waited = self.stack.robot.now() - self._t0
+        if waited < self.get_input("settle_s"):
             return Status.RUNNING
         state = self.stack.robot.gripper.status()
+        if state.moving:
+            if waited < self.get_input("timeout_s"):
+                return Status.RUNNING
+            return self.fail("gripper_unsettled", f"the fingers still move {waited:.1f} s after the lift")
         if state.opening <= self.get_input("min_opening"):
             return self.fail("empty_grasp", f"the fingers closed to {state.opening * 1000:.1f} mm: nothing between them")
         if not state.holds_object:

@@ -4,9 +4,8 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import StageBehaviour, StageError
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
 from perception.types import GraspMaps
 
 
@@ -32,7 +31,7 @@ class Perceive(StageBehaviour):
             return Status.RUNNING
         try:
             maps = self.work_result()
-        except PerceptionError as exc:
+        except StageError as exc:
             return self.fail(exc.reason, str(exc))
         self._set_output("frame", self._frame)
         self._set_output("maps", maps)

@@ -4,8 +4,7 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
-from motion.errors import PlanningError
+from executive.behaviours.base import StageBehaviour, StageError
 from motion.planning import PickPlacePlan
 from perception.types import GraspPose
 
@@ -28,7 +27,7 @@ class Plan(StageBehaviour):
             return Status.RUNNING
         try:
             plan = self.work_result()
-        except PlanningError as exc:
+        except StageError as exc:
             return self.fail(exc.reason, str(exc))
         self._set_output("plan", plan)
         return Status.SUCCESS

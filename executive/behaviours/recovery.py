@@ -5,9 +5,8 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import StageBehaviour, StageError
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
-from motion.errors import PlanningError
 
 
 class OpenGripper(StageBehaviour):
@@ -55,7 +54,7 @@ class _PlannedMotion(StageBehaviour):
                 return Status.RUNNING
             try:
                 trajectory = self.work_result()
-            except PlanningError as exc:
+            except StageError as exc:
                 return self.fail(exc.reason, str(exc))
             status, reason = self._run.start(trajectory)
             if status == Status.FAILURE:

@@ -1,17 +1,32 @@
 """SelectTarget: the target's mask (click -> point prompt; category -> detector box -> box prompt) and its grasp candidates."""
 from __future__ import annotations
 
+import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import StageBehaviour, StageError
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
 from perception.detector import find_category
 from perception.errors import PerceptionError
+from perception.lift import pixels_for_distance
 from perception.segmentation import BoxPrompt, PointPrompt
 from perception.selection import select_grasps
 from perception.types import GraspMaps, TargetMask
+
+
+def search_points(centre: tuple[float, float], radius_px: float, width: int, height: int, step_px: float = 4.0):
+    """Pixels on rings around ``centre`` out to ``radius_px``, nearest first, inside the image."""
+    u0, v0 = centre
+    yield round(u0), round(v0)
+    for ring in range(1, int(radius_px / step_px) + 1):
+        r = ring * step_px
+        count = max(8, int(2 * np.pi * r / step_px))
+        for a in np.linspace(0.0, 2 * np.pi, count, endpoint=False):
+            u, v = round(u0 + r * np.cos(a)), round(v0 + r * np.sin(a))
+            if 0 <= u < width and 0 <= v < height:
+                yield u, v
 
 
 class SelectTarget(StageBehaviour):
@@ -19,7 +34,12 @@ class SelectTarget(StageBehaviour):
 
     Fails with the perception reason: ``no_object_at_point`` (a click on the
     table), ``target_not_found`` (category not detected), or
-    ``no_grasp_candidates`` (the network proposes nothing inside the mask).
+    ``no_grasp_in_mask`` (the network proposes nothing inside the mask).
+
+    A click names a pixel, but a retried attempt may follow a dropped object
+    that has moved: then, if the click misses, the target is looked for
+    around where it was last seen (the previous mask's centroid, within
+    ``search_radius_m``), nearest first.
     """
 
     STAGE = "select_target"
@@ -28,6 +48,9 @@ class SelectTarget(StageBehaviour):
         "frame": PortInformation(RGBDFrame),
         "maps": PortInformation(GraspMaps),
         "k": PortInformation(int, description="grasp candidates to keep", default_value=5),
+        "search_radius_m": PortInformation(
+            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.08
+        ),
     }
     OUTPUT_PORTS = {
         "mask": PortInformation(TargetMask),
@@ -36,30 +59,49 @@ class SelectTarget(StageBehaviour):
     }
 
     def initialise(self) -> None:
+        last_seen = self.stack.cycle.mask if self.stack.cycle is not None else None
         self.start_work(
-            self._select, self.get_input("instruction"), self.get_input("frame"), self.get_input("maps"), self.get_input("k")
+            self._select, self.get_input("instruction"), self.get_input("frame"), self.get_input("maps"),
+            self.get_input("k"), last_seen,
         )
 
-    def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int):
+    def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int, last_seen: TargetMask | None):
         if instruction.op == "click":
-            prompt = PointPrompt(instruction.u, instruction.v)
+            mask = self._clicked_target(instruction, frame, last_seen)
         else:
             box = find_category(self.stack.detector.detect(frame), instruction.category).box
-            prompt = BoxPrompt(*box)
-        mask = self.stack.segment(frame, prompt)
+            mask = self.stack.segment(frame, BoxPrompt(*box))
         return mask, select_grasps(maps, mask, k=k)
+
+    def _clicked_target(self, instruction: Instruction, frame: RGBDFrame, last_seen: TargetMask | None) -> TargetMask:
+        try:
+            return self.stack.segment(frame, PointPrompt(instruction.u, instruction.v))
+        except PerceptionError as exc:
+            if exc.reason != "no_object_at_point" or last_seen is None or not last_seen.mask.any():
+                raise
+            missed = exc
+        vs, us = np.nonzero(last_seen.mask)
+        centre = (float(us.mean()), float(vs.mean()))
+        radius_px = pixels_for_distance(frame, centre, self.get_input("search_radius_m"), last_seen)
+        for u, v in search_points(centre, radius_px, frame.width, frame.height):
+            try:
+                return self.stack.segment(frame, PointPrompt(u, v))
+            except PerceptionError as exc:
+                if exc.reason != "no_object_at_point":
+                    raise
+        raise missed
 
     def update(self) -> Status:
         if not self.work_done():
             return Status.RUNNING
         try:
             mask, candidates = self.work_result()
-        except PerceptionError as exc:
+        except StageError as exc:
             return self.fail(exc.reason, str(exc))
         if self.stack.cycle is not None:
             self.stack.cycle.mask = mask
         if not candidates:
-            return self.fail("no_grasp_candidates", "the grasp network proposes no grasp inside the target mask")
+            return self.fail("no_grasp_in_mask", "the grasp network proposes no grasp inside the target mask")
         self._set_output("mask", mask)
         self._set_output("candidates", list(candidates))
         self._set_output("candidate_index", 0)

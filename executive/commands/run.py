@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     stack.events.log_sinks.append(log)
     if args.events:  # the stdin user still sees its own acks and results
         stack.events.replies["stdin"] = stdout
-    runner = Runner(tree, stack, tick_hz=args.tick_hz)
+    runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not args.realtime)
     previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     server = None

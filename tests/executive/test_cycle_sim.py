@@ -1,0 +1,264 @@
+"""Tick-level tests of the default tree in the simulation: simulated clock, DIRECT mode, seeded scenes.
+
+Faults are injected by wrapping the real components (camera, planner,
+gripper); everything else is the product: the sim, Pinocchio, Ruckig,
+perception, and py_trees built from trees/grasp_cycle.xml.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from hardware.types import GripperStatus, MotionState
+from hardware.sim import CATEGORIES
+from hardware.types import RGBDFrame
+from motion.errors import PlanningError
+from motion.planning import PickPlacePlan
+from perception.types import Grasp2D, GraspMaps, GraspPose, TargetMask
+
+STAGE_ORDER = ["OpenGripper", "ClearView", "Perceive", "SelectTarget", "CorrectPose", "Plan", "Pick", "Lift", "GraspVerify", "Place"]
+
+
+def finished_stages(h, instruction_id):
+    return [stage for stage, status in h.stages(instruction_id) if status != "running"]
+
+
+def test_click_cycle_stage_order_and_blackboard(make_harness):
+    h = make_harness()
+    h.send(h.click_on())
+    result = h.until_result(1)
+
+    assert result["success"], result
+    assert h.stages(1, "success") == [(s, "success") for s in STAGE_ORDER]
+    # After each stage its outputs are on the blackboard, and nothing of the later stages yet.
+    after = h.snapshots
+    assert isinstance(after["Perceive"]["/Attempt/frame"], RGBDFrame)
+    assert isinstance(after["Perceive"]["/Attempt/maps"], GraspMaps)
+    assert "/Attempt/mask" not in after["Perceive"]
+    assert isinstance(after["SelectTarget"]["/Attempt/mask"], TargetMask)
+    candidates = after["SelectTarget"]["/Attempt/candidates"]
+    assert 1 <= len(candidates) <= 5 and all(isinstance(c, Grasp2D) for c in candidates)
+    assert after["SelectTarget"]["/Attempt/candidate_index"] == 0
+    assert "/Attempt/grasp_pose" not in after["SelectTarget"]
+    pose = after["CorrectPose"]["/Attempt/grasp_pose"]
+    assert isinstance(pose, GraspPose) and pose.T_base_grasp[2, 2] < -0.9  # top-down approach
+    assert after["CorrectPose"]["/Attempt/raw_grasp"] == candidates[0]
+    assert "/Attempt/plan" not in after["CorrectPose"]
+    assert isinstance(after["Plan"]["/Attempt/plan"], PickPlacePlan)
+    assert after["Place"]["/reason"] == ""
+    # The result carries both grasps in pixels and the base frame, and per-stage timings.
+    assert result["raw_grasp"]["pixels"]["u"] == pytest.approx(candidates[0].center[0])
+    assert {"x", "y", "z", "yaw", "opening"} <= set(result["corrected_grasp"]["base"])
+    assert set(STAGE_ORDER) <= set(result["timings_ms"])
+    # The target left the table and ended in the drop zone, far from where it was.
+    target = h.sim.objects[0]
+    assert np.linalg.norm(h.sim.object_pose(target)[:2, 3] - pose.position[:2]) > 0.15
+    assert h.stack.robot.arm.status().state == MotionState.SUCCEEDED
+
+
+def test_category_cycle_and_bad_instructions_keep_serving(make_harness):
+    h = make_harness()
+    category = h.sim.objects[0].category
+    bad = ["click 5000 10", "grasp unicorn", "fly away", "click 1 two", '{"op": 3}', "grasp " + "x" * 2000, "cancel"]
+    for line in bad:
+        h.send(line)
+    h.send(f"grasp {category}")
+    h.send('{"op": "status"}')
+    h.until(lambda: len(h.of("ack")) == len(bad) + 2, max_ticks=5)
+
+    rejected = [(a["reason"], a["line"][:12]) for a in h.of("ack", accepted=False)]
+    assert [r for r, _ in rejected] == [
+        "outside_image", "unknown_category", "malformed", "malformed", "malformed", "line_too_long", "nothing_to_cancel"
+    ]
+    (accepted,) = h.of("ack", op="grasp")
+    assert accepted["accepted"] and accepted["category"] == category
+    (status,) = h.of("ack", op="status")
+    assert status["state"]["running"] is None and status["state"]["queued"] == [accepted["id"]]  # not started yet
+
+    result = h.until_result(accepted["id"])
+    assert result["success"], result
+    assert finished_stages(h, accepted["id"]) == STAGE_ORDER
+    assert len(h.of("result")) == 1  # exactly one result, only for the accepted grasp
+
+
+class FlakyPlanner:
+    """The real planner, but the first plan() fails as an unreachable pose (IK failure)."""
+
+    def __init__(self, planner):
+        self.planner = planner
+        self.calls = 0
+
+    def plan(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls == 1:
+            raise PlanningError("unreachable", "injected: IK found no solution for the grasp pose")
+        return self.planner.plan(*args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self.planner, name)
+
+
+def test_ik_failure_moves_to_the_next_candidate(make_harness):
+    def wrap(stack):
+        stack.planner = FlakyPlanner(stack.planner)
+
+    h = make_harness(scene="cluttered", seed=1, wrap=wrap)  # its lemon has two grasp candidates
+    h.send(h.click_on(0))
+    result = h.until_result(1)
+
+    assert result["success"], result
+    stages = h.stages(1)
+    assert ("Plan", "failure") in stages
+    failure = h.of("stage", stage="Plan", status="failure")[0]
+    assert failure["reason"] == "unreachable"
+    after_failure = finished_stages(h, 1)[finished_stages(h, 1).index("Plan") + 1:]
+    assert after_failure[:4] == ["NextCandidate", "CorrectPose", "Plan", "Pick"]
+    assert h.snapshots["NextCandidate"]["/Attempt/candidate_index"] == 1
+    candidates = h.snapshots["SelectTarget"]["/Attempt/candidates"]
+    assert h.snapshots["Plan"]["/Attempt/raw_grasp"] == candidates[1]
+    assert result["attempts"] == 1
+
+
+class SlippingGripper:
+    """The real gripper, but it reports "not holding" while ``slips`` > 0; each report-then-open uses one up."""
+
+    def __init__(self, gripper, slips: int):
+        self.gripper = gripper
+        self.slips = slips
+        self.reported = False
+        self.max_opening = gripper.max_opening
+
+    def status(self) -> GripperStatus:
+        status = self.gripper.status()
+        if self.slips > 0 and status.holds_object:
+            self.reported = True
+            return replace(status, holds_object=False, reason="injected: slipped")
+        return status
+
+    def open(self, width=None):
+        if self.reported:
+            self.slips -= 1
+            self.reported = False
+        self.gripper.open(width)
+
+    def close(self, force=None):
+        self.gripper.close(force)
+
+
+def test_slipped_grasp_opens_retreats_and_retries(make_harness):
+    def wrap(stack):
+        stack.robot.gripper = SlippingGripper(stack.robot.gripper, slips=1)
+
+    h = make_harness(wrap=wrap)
+    h.send(h.click_on())
+    result = h.until_result(1, max_ticks=6000)
+
+    assert result["success"], result
+    assert result["attempts"] == 2
+    stages = finished_stages(h, 1)
+    verify = stages.index("GraspVerify")
+    assert stages[verify:verify + 6] == ["GraspVerify", "Drop", "Retreat", "OpenGripper", "ClearView", "Perceive"]
+    assert h.of("stage", stage="GraspVerify", status="failure")[0]["reason"] == "grasp_slipped"
+    assert stages[-2:] == ["GraspVerify", "Place"]
+
+
+def test_retries_exhausted_reports_failure_with_reason(make_harness):
+    def wrap(stack):
+        stack.robot.gripper = SlippingGripper(stack.robot.gripper, slips=99)
+
+    h = make_harness(wrap=wrap)
+    h.send(h.click_on())
+    result = h.until_result(1, max_ticks=12000)
+
+    assert not result["success"]
+    assert result["reason"] == "grasp_slipped"
+    assert result["attempts"] == 3
+    assert finished_stages(h, 1).count("GraspVerify") == 3
+    assert "Place" not in finished_stages(h, 1)
+
+
+class BlinkingCamera:
+    """The real camera, but the first ``misses`` captures give no frame."""
+
+    def __init__(self, camera, misses: int):
+        self.camera = camera
+        self.misses = misses
+
+    def capture(self):
+        if self.misses > 0:
+            self.misses -= 1
+            return None
+        return self.camera.capture()
+
+
+def test_camera_without_frame_is_perceived_again(make_harness):
+    def wrap(stack):
+        stack.robot.camera = BlinkingCamera(stack.robot.camera, misses=2)
+
+    h = make_harness(wrap=wrap)
+    h.send(h.click_on())
+    result = h.until_result(1)
+
+    assert result["success"], result
+    perceive = [status for stage, status in h.stages(1) if stage == "Perceive" and status != "running"]
+    assert perceive == ["failure", "failure", "success"]
+    assert all(e["reason"] == "no_frame" for e in h.of("stage", stage="Perceive", status="failure"))
+    assert result["attempts"] == 1
+
+
+def test_cancel_during_execute_stops_the_arm_and_the_next_instruction_runs(make_harness):
+    h = make_harness(scene="cluttered", seed=1)
+    first, second = h.click_on(0), h.click_on(1)
+    h.send(first)
+    h.send(second)
+    arm = h.stack.robot.arm
+    h.until(lambda: h.of("stage", stage="Pick", status="running") and arm.status().state == MotionState.MOVING)
+    h.runner.run_until(lambda: True, 10)  # well inside the pre-grasp motion
+    assert arm.status().state == MotionState.MOVING
+
+    h.send("cancel")
+    q_before = arm.joint_positions()
+    h.runner.step()  # one tick
+    assert arm.status().state == MotionState.STOPPED
+    (cancel_ack,) = h.of("ack", op="cancel")
+    assert cancel_ack["accepted"] and cancel_ack["cancels"] == 1
+    result = h.of("result", id=1)
+    assert len(result) == 1 and not result[0]["success"] and result[0]["reason"] == "cancelled"
+    assert h.of("stage", stage="Pick", status="invalid")  # the running stage was pre-empted
+    # Held: a few more ticks leave the joints where the stop left them.
+    h.runner.run_until(lambda: bool(h.of("cycle", id=2)), 3)
+    assert np.max(np.abs(arm.joint_positions() - q_before)) < 0.05
+
+    second_result = h.until_result(2, max_ticks=6000)
+    assert "Perceive" in finished_stages(h, 2)
+    assert second_result["reason"] != "cancelled"
+    assert len(h.of("result")) == 2
+
+
+def test_stop_halts_the_arm_and_withdraws_queued_instructions(make_harness):
+    h = make_harness(scene="cluttered", seed=1)
+    h.send(h.click_on(0))
+    h.send(h.click_on(1))
+    arm = h.stack.robot.arm
+    h.until(lambda: h.of("stage", stage="Pick", status="running") and arm.status().state == MotionState.MOVING)
+
+    h.send("stop")
+    h.runner.handle_inbox()
+    assert arm.status().state == MotionState.STOPPED  # stopped before any further tick
+    h.runner.step()
+    results = {r["id"]: r["reason"] for r in h.of("result")}
+    assert results == {1: "stopped", 2: "stopped"}
+    assert h.stack.instructions.idle
+
+
+def test_queued_instructions_run_in_order(make_harness):
+    h = make_harness(scene="cluttered", seed=1)
+    h.send(h.click_on(0))
+    h.send(h.click_on(1))
+    h.until(lambda: len(h.of("result")) == 2, max_ticks=12000)
+    acks = h.of("ack", accepted=True)
+    assert [a["queued"] for a in acks] == [0, 1]
+    assert [e["id"] for e in h.of("cycle")] == [1, 2]
+    assert [r["id"] for r in h.of("result")] == [1, 2]
