@@ -7,9 +7,9 @@ bounding box, jittered by a few pixels like a detector's box. Reported per (scen
 type): mean mask IoU against the renderer's ground truth, and median / p90 latency of
 ``Segmenter.segment``.
 
-The default seeds (1000...) are disjoint from the seeds the tests use (below 100).
+The default seeds (2000...) are held out: the tests use seeds below 100, tuning used 200-214 and 1000-1039.
 
-    /work/venv/bin/python benchmarks/eval_segmentation.py [--seeds 1000-1019] [--json out.json]
+    /work/venv/bin/python benchmarks/eval_segmentation.py [--seeds 2000-2019] [--json out.json]
 """
 from __future__ import annotations
 
@@ -104,7 +104,7 @@ def parse_seeds(text: str) -> list[int]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", default="1000-1019", help="held-out scene seeds: 'first-last' or 'a,b,c'")
+    parser.add_argument("--seeds", default="2000-2019", help="held-out scene seeds: 'first-last' or 'a,b,c'")
     parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per prompt")
     parser.add_argument("--json", help="also write the figures to this file")

@@ -1,0 +1,72 @@
+"""Promptable segmentation on fixed rendered scenes of the simulated workcell (pybullet DIRECT, seeded)."""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.errors import PerceptionError
+from perception.segmentation import BoxPrompt, PointPrompt, segment
+
+sim = pytest.importorskip("hardware.sim")
+
+MIN_PIXELS = 400  # objects hidden almost entirely are left out
+
+
+def render(scene: str, seed: int):
+    with sim.SimWorkcell(scene=scene, seed=seed, depth_noise=True) as cell:
+        return cell.robot.camera.capture(), cell.segmentation(), [o.id for o in cell.objects]
+
+
+@pytest.fixture(scope="module", params=[("cluttered", 3), ("stacked", 3)], ids=lambda p: f"{p[0]}-{p[1]}")
+def scene(request):
+    return render(*request.param)
+
+
+def interior_click(truth: np.ndarray) -> PointPrompt:
+    distance = cv2.distanceTransform(np.pad(truth, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    v, u = np.unravel_index(int(np.argmax(distance)), distance.shape)
+    return PointPrompt(float(u), float(v))
+
+
+def visible_box(truth: np.ndarray) -> BoxPrompt:
+    v, u = np.nonzero(truth)
+    return BoxPrompt(float(u.min()), float(v.min()), float(u.max() + 1), float(v.max() + 1))
+
+
+def iou(mask, truth) -> float:
+    return np.count_nonzero(mask & truth) / np.count_nonzero(mask | truth)
+
+
+def visible_objects(ids, object_ids):
+    return [k for k in object_ids if np.count_nonzero(ids == k) >= MIN_PIXELS]
+
+
+def test_point_prompts_give_each_object(scene):
+    frame, ids, object_ids = scene
+    objects = visible_objects(ids, object_ids)
+    assert len(objects) >= 2
+    for k in objects:
+        truth = ids == k
+        assert iou(segment(frame, interior_click(truth)).mask, truth) >= 0.8, f"object {k}"
+
+
+def test_box_prompts_give_each_object(scene):
+    frame, ids, object_ids = scene
+    for k in visible_objects(ids, object_ids):
+        truth = ids == k
+        result = segment(frame, visible_box(truth))
+        assert result.prompt == "box"
+        assert iou(result.mask, truth) >= 0.8, f"object {k}"
+
+
+def test_table_click_on_rendered_scene(scene):
+    frame, ids, _ = scene
+    objects = ids >= 0
+    far = cv2.distanceTransform((~objects).astype(np.uint8), cv2.DIST_L2, 3)
+    far[:, : frame.width // 4] = 0  # stay near the workspace, away from the image border and the arm
+    far[:, 3 * frame.width // 4 :] = 0
+    v, u = np.unravel_index(int(np.argmax(far)), far.shape)
+    with pytest.raises(PerceptionError) as err:
+        segment(frame, PointPrompt(float(u), float(v)))
+    assert err.value.reason == "no_object_at_point"
