@@ -6,7 +6,7 @@ import pytest
 
 from hardware.errors import HardwareError
 from hardware.types import JointTrajectory, MotionState
-from tests.hardware.conftest import run_until_done, smooth_trajectory
+from tests.hardware.helpers import run_until_done, smooth_trajectory
 
 
 def test_arm_starts_at_home_and_follows_a_trajectory(box_cell):

@@ -2,7 +2,7 @@
 import numpy as np
 
 from hardware.sim import ObjectSpec, SceneSpec, SimWorkcell
-from tests.hardware.conftest import BOX_XY
+from tests.hardware.helpers import BOX_XY
 
 BOX_TOP = 0.044  # m, the box model's height at scale 1
 

@@ -1,6 +1,6 @@
 """SimGripper: a box between the fingers is held, survives a lift, and held() confirms it."""
 from hardware.types import MotionState
-from tests.hardware.conftest import BOX_XY, run_until_done, smooth_trajectory, top_down_ik
+from tests.hardware.helpers import BOX_XY, run_until_done, smooth_trajectory, top_down_ik
 
 
 def _close(cell, timeout=3.0):
