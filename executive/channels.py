@@ -2,9 +2,9 @@
 
 Each channel hands lines to the runner (``runner.submit(line, client)``) and
 registers a reply function so the client gets its own acknowledgements and
-results (and every event after ``subscribe``). Lines longer than
-``MAX_LINE_LENGTH`` are consumed and passed on whole-too-long so the runner
-rejects them; reading never blocks the tick loop.
+results (and every event after ``subscribe``). A line longer than
+``MAX_LINE_LENGTH`` is passed on cut short, so the runner rejects it as
+over-long, and the rest of it is skipped; reading never blocks the tick loop.
 
 TCP: several clients at once, one line per instruction each way (JSON
 events back). ``quit`` from a TCP client closes that client only; the
@@ -14,11 +14,12 @@ unless another address is named explicitly.
 from __future__ import annotations
 
 import itertools
+import os
 import queue
 import socket
 import sys
 import threading
-from typing import BinaryIO
+from typing import Callable
 
 from executive.errors import UserError
 from executive.events import encode
@@ -26,28 +27,51 @@ from executive.instructions import MAX_LINE_LENGTH
 from executive.runner import Runner
 
 
-def read_lines(stream: BinaryIO):
-    """Yield lines (bytes, newline stripped); an over-long line is yielded truncated to MAX_LINE_LENGTH + 1 bytes."""
+def read_lines(read_chunk: Callable[[], bytes]):
+    """Yield lines (bytes, newline stripped) from ``read_chunk()`` (b"" = end of input).
+
+    An over-long line is yielded cut to MAX_LINE_LENGTH + 1 bytes (so it is
+    rejected as over-long) and the rest of it is skipped.
+    """
+    buffer = b""
+    skipping = False
     while True:
-        line = stream.readline(MAX_LINE_LENGTH + 2)
-        if not line:
+        chunk = read_chunk()
+        if not chunk:
+            if buffer and not skipping:
+                yield buffer.rstrip(b"\r")
             return
-        if len(line) > MAX_LINE_LENGTH + 1 and not line.endswith(b"\n"):
-            while True:  # skip the rest of the over-long line
-                rest = stream.readline(65536)
-                if not rest or rest.endswith(b"\n"):
-                    break
-        yield line.rstrip(b"\r\n")
+        buffer += chunk
+        while True:
+            newline = buffer.find(b"\n")
+            if newline < 0:
+                if len(buffer) > MAX_LINE_LENGTH and not skipping:
+                    yield buffer[: MAX_LINE_LENGTH + 1]
+                    skipping = True
+                if skipping:
+                    buffer = b""
+                break
+            line, buffer = buffer[:newline], buffer[newline + 1:]
+            if skipping:
+                skipping = False
+                continue
+            yield line.rstrip(b"\r")
 
 
-def start_stdin_reader(runner: Runner, stream: BinaryIO | None = None) -> threading.Thread:
-    """Read instruction lines from stdin in a daemon thread; end of input reaches the runner as ``end_of_input``."""
-    stream = stream if stream is not None else sys.stdin.buffer
+def start_stdin_reader(runner: Runner, fd: int | None = None) -> threading.Thread:
+    """Read instruction lines from stdin in a daemon thread; end of input reaches the runner as ``end_of_input``.
+
+    Reads the file descriptor directly (no buffered stream): a daemon thread
+    blocked inside a buffered stdin would abort the interpreter at exit.
+    """
+    fd = sys.stdin.fileno() if fd is None else fd
 
     def pump() -> None:
         try:
-            for line in read_lines(stream):
+            for line in read_lines(lambda: os.read(fd, 65536)):
                 runner.submit(line, "stdin")
+        except OSError:
+            pass
         finally:
             runner.end_of_input("stdin")
 
@@ -107,12 +131,11 @@ class _Client:
 
     def _read(self) -> None:
         try:
-            with self.sock.makefile("rb") as stream:
-                for line in read_lines(stream):
-                    if self.closed.is_set():
-                        break
-                    self.runner.submit(line, self.name)
-        except (OSError, ValueError):
+            for line in read_lines(lambda: self.sock.recv(65536)):
+                if self.closed.is_set():
+                    break
+                self.runner.submit(line, self.name)
+        except OSError:
             pass
         finally:
             self.runner.inbox.put((self.name, None))
