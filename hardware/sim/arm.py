@@ -19,7 +19,7 @@ from hardware.types import JointLimits, JointTrajectory, MotionState, MotionStat
 
 START_TOLERANCE = 0.15  # rad; a trajectory must start this close to the measured position
 VELOCITY_TOLERANCE = 1.10  # samples may imply up to 10 % above the joint speed limit
-FAULT_TRACKING_ERROR = 0.30  # rad; beyond this the arm is blocked (collision) and the motion faults
+FAULT_TRACKING_ERROR = 0.05  # rad; free motion tracks within ~0.005 rad, more means the arm is blocked (collision)
 POSITION_GAIN = 0.3
 VELOCITY_GAIN = 1.0
 LIMIT_EPS = 1e-9

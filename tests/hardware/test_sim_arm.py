@@ -6,7 +6,7 @@ import pytest
 
 from hardware.errors import HardwareError
 from hardware.types import JointTrajectory, MotionState
-from tests.hardware.helpers import run_until_done, smooth_trajectory
+from tests.hardware.helpers import run_until_done, smooth_trajectory, top_down_ik
 
 
 def test_arm_starts_at_home_and_follows_a_trajectory(box_cell):
@@ -99,3 +99,17 @@ def test_too_fast_trajectory_is_refused(box_cell):
     with pytest.raises(HardwareError) as err:
         arm.execute(smooth_trajectory(arm, goal, duration=0.05, rate=200.0))
     assert err.value.reason == "velocity_limits"
+
+
+def test_driving_into_the_table_faults_and_holds(box_cell):
+    arm = box_cell.robot.arm
+    above = top_down_ik(box_cell, (0.15, -0.45, 0.20), arm.joint_positions())
+    below_table = top_down_ik(box_cell, (0.15, -0.45, -0.15), above)
+    arm.execute(smooth_trajectory(arm, above))
+    assert run_until_done(box_cell).state == MotionState.SUCCEEDED
+    arm.execute(smooth_trajectory(arm, below_table))
+    status = run_until_done(box_cell)
+    assert status.state == MotionState.FAULT and status.reason.startswith("tracking_error")
+    held_at = arm.joint_positions()
+    box_cell.robot.advance(0.5)
+    assert np.max(np.abs(arm.joint_positions() - held_at)) < 0.01
