@@ -64,7 +64,9 @@ class SimWorkcell:
     """A pybullet workcell with the Jaco2 at its home pose and the objects of ``scene`` resting on the table."""
 
     def __init__(self, scene: str | Path | SceneSpec = "single", seed: int = 0, gui: bool = False,
-                 realtime: bool = False, depth_noise: bool = True, camera_size: tuple[int, int] = (640, 480)):
+                 realtime: bool = False, depth_noise: bool = True, camera_size: tuple[int, int] = (640, 480),
+                 camera_position=None, camera_look_at=None, camera_up=None):
+        """``camera_position`` / ``camera_look_at`` / ``camera_up`` (base frame, m) override the [camera] config pose."""
         self.scene = resolve_scene(scene, seed)
         self.seed = int(seed)
         self.description = load_description()
@@ -72,7 +74,8 @@ class SimWorkcell:
         try:
             self._load_robot()
             self.objects = self._load_objects(self.scene)
-            self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed)
+            self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
+                                    position=camera_position, look_at=camera_look_at, up=camera_up)
             self.world.advance(SETTLE_S)
         except BaseException:
             self.world.close()
