@@ -21,6 +21,7 @@ import time
 import cv2
 import numpy as np
 
+from hardware.errors import SceneError
 from perception.errors import PerceptionError
 from perception.segmentation import BoxPrompt, PointPrompt, Segmenter
 
@@ -49,7 +50,8 @@ def prompts_for(ids: np.ndarray, obj_id: int, rng: np.random.Generator):
 
 
 def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None, repeats: int = 3) -> dict:
-    """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures."""
+    """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures
+    (PerceptionError, counted as IoU 0), scenes rendered (seeds without a stable arrangement are skipped)."""
     from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
 
     segmenter = segmenter or Segmenter()
@@ -58,12 +60,17 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
         ious = {k: [] for k in PROMPTS}
         times = {k: [] for k in PROMPTS}
         failures = {k: 0 for k in PROMPTS}
+        skipped = 0
         for seed in seeds:
             rng = np.random.default_rng(seed)
-            with SimWorkcell(scene=scene, seed=seed, depth_noise=True) as cell:
-                frame = cell.robot.camera.capture()
-                ids = cell.segmentation()
-                object_ids = [o.id for o in cell.objects]
+            try:
+                with SimWorkcell(scene=scene, seed=seed, depth_noise=True) as cell:
+                    frame = cell.robot.camera.capture()
+                    ids = cell.segmentation()
+                    object_ids = [o.id for o in cell.objects]
+            except SceneError:  # the scene generator found no stable arrangement for this seed
+                skipped += 1
+                continue
             for obj_id in object_ids:
                 truth = ids == obj_id
                 if np.count_nonzero(truth) < MIN_VISIBLE_PIXELS:
@@ -91,6 +98,7 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
                 "p90_ms": float(np.percentile(t_ms, 90)) if t_ms.size else float("nan"),
                 "prompts": len(ious[kind]),
                 "failures": failures[kind],
+                "scenes": len(seeds) - skipped,
             }
     return results
 
@@ -110,12 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
     results = evaluate(parse_seeds(args.seeds), args.scenes, repeats=args.repeats)
-    print(f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'prompts':>8} {'failed':>7}")
+    print(f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'prompts':>8} {'failed':>7} {'scenes':>7}")
     for key, r in results.items():
         scene, kind = key.split("/")
         print(
             f"{scene:<10} {kind:<6} {r['mean_iou']:>8.3f} {r['min_iou']:>8.3f} {r['median_ms']:>10.2f} {r['p90_ms']:>8.2f}"
-            f" {r['prompts']:>8d} {r['failures']:>7d}"
+            f" {r['prompts']:>8d} {r['failures']:>7d} {r['scenes']:>7d}"
         )
     if args.json:
         with open(args.json, "w") as f:

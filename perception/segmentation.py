@@ -81,7 +81,8 @@ class SegmentationParams:
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
-    box_candidates: int = 4  # parts with most pixels in the box whose objects are compared with the box
+    box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
+    box_part_inside: float = 0.8  # fraction of a part's pixels inside the box (with margin) to count as in it
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
@@ -242,13 +243,19 @@ class Segmenter:
         k = int(np.argmin(np.hypot(ii - i, jj - j) + speck * 2 * r))
         return int(ii[k]), int(jj[k])
 
-    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int]) -> "_Region":
+    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None) -> "_Region":
         """The object that part ``label`` belongs to: its parts merged, pieces split off by things
-        standing on it joined, side walls taken back."""
+        standing on it joined, side walls taken back. With ``box_parts`` (a flag per part: mostly inside
+        the prompt box), parts of the object's colour and height in the box join without touching it."""
         p = self.params
         parts = scene.parts
         growth = _Growth(parts, label)
         self._merge_parts(parts, growth, [label])
+        if box_parts is not None:
+            mates = np.flatnonzero(box_parts & self._like_parts(parts, growth, p.merge_drop, p.merge_rise))
+            for b in mates:
+                growth.add(int(b))
+            self._merge_parts(parts, growth, [int(b) for b in mates])
         rows, cols = parts.labels.shape
         for _ in range(p.occluder_rounds):
             whole = growth.member[parts.labels]
@@ -274,17 +281,7 @@ class Segmenter:
         p = self.params
         parts = scene.parts
         i0, i1, j0, j1 = window
-        chroma = growth.rgb_sum / growth.rgb_sum.sum()
-        brightness = growth.rgb_sum.sum() / growth.area
-        like = (
-            (np.abs(parts.chroma - chroma).sum(axis=1) <= p.merge_chroma)
-            & (parts.brightness >= brightness / p.merge_brightness)
-            & (parts.brightness <= brightness * p.merge_brightness)
-            & (np.abs(parts.mean_h - growth.ref) <= p.occluder_height)
-            & (parts.area >= 3)
-            & (growth.member == 0)
-        )
-        like[0] = False
+        like = self._like_parts(parts, growth, p.occluder_height, p.occluder_height)
         if not np.any(like):
             return []
         labels = parts.labels[i0:i1, j0:j1]
@@ -297,6 +294,23 @@ class Segmenter:
         cv2.floodFill(passable, fill, (seed[1] - j0, seed[0] - i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
         reached = fill[1:-1, 1:-1].astype(bool) & candidate
         return [int(b) for b in np.unique(labels[reached])]
+
+    def _like_parts(self, parts: "_Parts", growth: "_Growth", below: float, above: float) -> np.ndarray:
+        """Flag per part: not yet merged, of the object's colour, its mean height within [ref - below, ref + above]."""
+        p = self.params
+        chroma = growth.rgb_sum / growth.rgb_sum.sum()
+        brightness = growth.rgb_sum.sum() / growth.area
+        like = (
+            (np.abs(parts.chroma - chroma).sum(axis=1) <= p.merge_chroma)
+            & (parts.brightness >= brightness / p.merge_brightness)
+            & (parts.brightness <= brightness * p.merge_brightness)
+            & (parts.mean_h >= growth.ref - below)
+            & (parts.mean_h <= growth.ref + above)
+            & (parts.area >= 3)
+            & (growth.member == 0)
+        )
+        like[0] = False
+        return like
 
     def _merge_parts(self, parts: "_Parts", growth: "_Growth", frontier: list[int]) -> None:
         """Grow over neighbouring parts of the same object.
@@ -350,19 +364,25 @@ class Segmenter:
             )
         mu, mv = p.box_margin * (box[2] - box[0]), p.box_margin * (box[3] - box[1])
         window = (int(box[1] - mv), int(np.ceil(box[3] + mv)), int(box[0] - mu), int(np.ceil(box[2] + mu)))
+        r0, r1, c0, c1 = max(0, window[0]), min(rows, window[1]), max(0, window[2]), min(cols, window[3])
+        in_window = np.bincount(scene.parts.labels[r0:r1, c0:c1].ravel(), minlength=scene.parts.count)
+        box_parts = in_window >= p.box_part_inside * np.maximum(scene.parts.area, 1)
+        box_parts[0] = False
         best_fit, best = -1.0, None
         covered = np.zeros(scene.parts.count, bool)
-        for label in np.argsort(in_box)[::-1][: p.box_candidates]:
-            if in_box[label] == 0 or covered[label]:
+        tried = 0
+        for label in np.argsort(in_box)[::-1]:
+            if tried == p.box_candidates or in_box[label] < 3:
+                break
+            if covered[label]:
                 continue
+            tried += 1
             ii, jj = np.nonzero(inside == label)
-            region = self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)))
+            region = self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)), box_parts)
             covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
+            fit = _box_iou(region.bbox(), box)  # unclipped: an object reaching far out of the box does not fit it
             region = region.clipped(*window)
-            if region is None:
-                continue
-            fit = _box_iou(region.bbox(), box)
-            if fit > best_fit:
+            if region is not None and fit > best_fit:
                 best_fit, best = fit, region
         if best is None:
             raise PerceptionError(
