@@ -337,13 +337,16 @@ def load_network(path: Path) -> tuple[DetectorNet, dict]:
         raise PerceptionError("bad_weights", f"detector weights {path} could not be read ({type(exc).__name__}); re-create the file") from exc
     if not isinstance(state, dict) or state.get("format") != WEIGHTS_FORMAT or metadata.get("format") != WEIGHTS_FORMAT:
         raise PerceptionError("bad_weights", f"{path} is not a {WEIGHTS_FORMAT} detector file; re-create it with `executive train-detector`")
-    if list(state["classes"]) != list(metadata.get("classes", [])):
+    missing = [key for key in ("classes", "input_size") if key not in metadata]
+    if missing:
+        raise PerceptionError("bad_weights", f"{meta_path} lacks {', '.join(missing)}; it is written together with the weights")
+    if list(state["classes"]) != list(metadata["classes"]):
         raise PerceptionError("bad_weights", f"{path} and {meta_path.name} list different classes; they do not belong together")
     arch = metadata.get("architecture", {})
     config = DetectorConfig(
         widths=tuple(arch.get("widths", DetectorConfig.widths)),
         head_width=int(arch.get("head_width", DetectorConfig.head_width)),
-        input_size=tuple(metadata.get("input_size", DetectorConfig.input_size)),
+        input_size=tuple(metadata["input_size"]),
         num_classes=len(state["classes"]),
     )
     model = DetectorNet(config)
