@@ -26,6 +26,7 @@ from typing import Callable
 
 import py_trees
 
+from executive.defaults import DEFAULT_TICK_HZ
 from executive.instructions import GRASP_OPS, InstructionError, parse_line
 from executive.stack import Stack
 
@@ -36,7 +37,7 @@ class Runner:
     """Drives one tree on one stack. Thread-safe entry points: ``submit``, ``end_of_input``, ``interrupt``."""
 
     def __init__(
-        self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = 30.0, pace: bool = False,
+        self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = DEFAULT_TICK_HZ, pace: bool = False,
         reproducible: bool = True,
     ):
         if tick_hz <= 0:

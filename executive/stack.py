@@ -14,6 +14,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED
 from executive.events import EventLog
 from executive.instructions import InstructionQueue
 from hardware.interfaces import Robot
@@ -92,8 +93,8 @@ class Stack:
 class SimOptions:
     """How to build a simulated stack (the ``executive run`` options)."""
 
-    scene: str | Path = "single"
-    seed: int = 0
+    scene: str | Path = DEFAULT_SCENE
+    seed: int = DEFAULT_SEED
     gui: bool = False
     realtime: bool = False
     camera_size: tuple[int, int] = (640, 480)

@@ -14,6 +14,8 @@ import signal
 import sys
 from pathlib import Path
 
+from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED, DEFAULT_TICK_HZ
+
 NAME = "run"
 HELP = "run the grasp cycle of a tree file on the simulated Jaco2, instructions from stdin or TCP"
 
@@ -28,14 +30,16 @@ def _positive(text: str) -> float:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
     parser.add_argument("--backend", choices=("sim",), default="sim", help="robot backend (default: sim)")
-    parser.add_argument("--scene", default="single", help="single | cluttered | stacked | a scene JSON file (default: single)")
-    parser.add_argument("--seed", type=int, default=0, help="scene seed (default: 0)")
+    parser.add_argument("--scene", default=DEFAULT_SCENE,
+                        help=f"single | cluttered | stacked | a scene JSON file (default: {DEFAULT_SCENE})")
+    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"scene seed (default: {DEFAULT_SEED})")
     parser.add_argument("--listen", metavar="HOST:PORT",
                         help="serve instructions to TCP clients (loopback unless HOST says otherwise) instead of stdin")
     parser.add_argument("--events", type=Path, metavar="FILE", help="write the event log here instead of stdout")
     parser.add_argument("--save-images", type=Path, metavar="DIR",
                         help="per cycle, save the camera image with raw (red) and corrected (blue) grasps and the mask")
-    parser.add_argument("--tick-hz", type=_positive, default=30.0, help="tree ticks per second of robot time (default: 30)")
+    parser.add_argument("--tick-hz", type=_positive, default=DEFAULT_TICK_HZ,
+                        help=f"tree ticks per second of robot time (default: {DEFAULT_TICK_HZ:g})")
     parser.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     parser.add_argument("--gui", action="store_true", help="show the pybullet GUI (implies nothing about pacing)")
     parser.add_argument("--weights", type=Path, metavar="FILE",
@@ -44,20 +48,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="detector weights (default: the shipped perception/weights/detector.pt)")
     parser.add_argument("--camera-size", type=int, nargs=2, metavar=("W", "H"), default=(640, 480),
                         help="camera image size in pixels (default: 640 480)")
-
-
-def _import_pybullet_quietly() -> None:
-    """pybullet prints a build banner on stdout when imported; stdout carries only JSON events, so send it to stderr."""
-    import os
-
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        import pybullet  # noqa: F401
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -78,7 +68,6 @@ def run(args: argparse.Namespace) -> int:
         camera_size=tuple(args.camera_size), weights=args.weights, detector_weights=args.detector_weights,
         image_dir=args.save_images,
     )
-    _import_pybullet_quietly()
     try:
         stack = build_sim_stack(options)
     except PerceptionError as exc:

@@ -1,0 +1,132 @@
+"""Executive benchmark: the tree's own cost per tick, and the latency from instruction to first arm motion.
+
+``run()`` measures two figures (milliseconds, median and p90):
+
+- ``tick_overhead``: one tick of the default tree with every stage's work
+  removed (each stage leaf is a subclass whose initialise/update return at
+  once; the instruction wait, the cancel guard and the report stay real),
+  held mid-cycle at the Pick stage, so a tick walks the whole running branch:
+  the cycle sequence, the cancel guard (a Parallel), the bounded retry, the
+  attempt's sequence and the leaf, including the stage-event bookkeeping.
+- ``instruction_to_first_motion``: wall time from the accepted acknowledgement
+  of a click on the default scene's first object to the first ``arm.execute``
+  call (perception, target selection, correction and planning included), each
+  run on a fresh simulation with the real tree, runner and libraries.
+"""
+from __future__ import annotations
+
+import statistics
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+from py_trees.common import Status
+
+from executive.behaviours import REGISTRY
+from executive.behaviours.base import StageBehaviour
+from executive.events import EventLog
+from executive.instructions import InstructionQueue, Request
+from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED, DEFAULT_TICK_HZ
+from executive.stack import SimOptions, Stack, build_sim_stack
+from executive.tree_loading import TREE_FILE, load_tree
+from hardware.interfaces import Robot
+
+
+def _figure(samples_ms: list[float]) -> dict:
+    return {
+        "median_ms": round(statistics.median(samples_ms), 4),
+        "p90_ms": round(float(np.percentile(samples_ms, 90)), 4),
+        "n": len(samples_ms),
+    }
+
+
+def _instant(cls: type, hold: bool) -> type:
+    """A subclass of a leaf whose stage work is gone: it finishes at once (or stays RUNNING if ``hold``)."""
+
+    def body(namespace: dict) -> None:
+        namespace["setup"] = lambda self, **kwargs: setattr(self, "stack", kwargs["stack"])
+        namespace["initialise"] = lambda self: None
+        namespace["update"] = lambda self: Status.RUNNING if hold else Status.SUCCESS
+        namespace["terminate"] = lambda self, new_status: None
+
+    return types.new_class(cls.__name__, (cls,), {"register": False}, body)
+
+
+def tick_overhead(ticks: int = 2000, held_stage: str = "Pick", tree_file: Path = TREE_FILE) -> dict:
+    """Per-tick time of the tree itself, held at ``held_stage`` (a leaf name in the tree)."""
+    registry = {  # stage leaves lose their work; the instruction wait, cancel guard and report stay real
+        tag: _instant(cls, hold=False) if issubclass(cls, StageBehaviour) and cls.STAGE else cls
+        for tag, cls in REGISTRY.items()
+    }
+    tree = load_tree(tree_file, registry)
+    clock = [0.0]
+    robot = Robot(arm=None, gripper=None, camera=None, now=lambda: clock[0], advance=None, shutdown=lambda: None, name="clock")
+    stack = Stack(robot=robot, grasp_net=None, segment=None, detector=None, planner=None, correction_params=None,
+                  home=np.zeros(6), instructions=InstructionQueue(), events=EventLog())
+    tree.setup(stack=stack)
+    for node in tree.root.iterate():
+        if node.name.rsplit(".", 1)[-1] == held_stage:
+            node.update = lambda: Status.RUNNING
+    stack.instructions.accept(Request("click", u=1, v=1), "bench")
+    for _ in range(5):  # run into the held stage
+        tree.tick()
+    tip = tree.root.tip()
+    if tip is None or tip.name.rsplit(".", 1)[-1] != held_stage:
+        raise RuntimeError(f"the tree did not reach {held_stage!r} (tip: {tip.name if tip else None})")
+    samples = []
+    for _ in range(ticks):
+        start = time.perf_counter()
+        tree.tick()  # what the runner calls each iteration
+        samples.append((time.perf_counter() - start) * 1000.0)
+        clock[0] += 1 / 30
+    return {**_figure(samples), "nodes": sum(1 for _ in tree.root.iterate()), "held_at": held_stage}
+
+
+def instruction_to_first_motion(weights: str | Path | None = None, runs: int = 3, scene: tuple = (DEFAULT_SCENE, DEFAULT_SEED),
+                                camera_size: tuple[int, int] = (640, 480), tick_hz: float = DEFAULT_TICK_HZ) -> dict:
+    """Wall ms from the accepted ack of a click on object 0 of ``scene`` to the first arm.execute, per fresh run."""
+    from executive.runner import Runner
+    from executive.stack import load_grasp_net
+
+    net = load_grasp_net(Path(weights) if weights else None)
+    samples, robot_s = [], []
+    for _ in range(runs):
+        stack = build_sim_stack(SimOptions(scene=scene[0], seed=scene[1], camera_size=camera_size), grasp_net=net)
+        try:
+            marks: dict[str, float] = {}
+            execute = stack.robot.arm.execute
+
+            def first_motion(trajectory, execute=execute, marks=marks):
+                marks.setdefault("motion", time.perf_counter())
+                marks.setdefault("motion_robot", stack.robot.now())
+                return execute(trajectory)
+
+            stack.robot.arm.execute = first_motion
+            stack.events.listeners.append(
+                lambda e: e["event"] == "ack" and e.get("accepted") and marks.setdefault("ack", time.perf_counter())
+            )
+            stack.events.listeners.append(lambda e: e["event"] == "ack" and marks.setdefault("ack_robot", stack.robot.now()))
+            runner = Runner(load_tree(TREE_FILE), stack, tick_hz=tick_hz)
+            runner.setup()
+            pixels = stack.sim.visible_pixels(stack.sim.objects[0])
+            u, v = np.median(pixels, axis=0).astype(int)
+            runner.submit(f"click {u} {v}", "bench")
+            if not runner.run_until(lambda: "motion" in marks or stack.instructions.idle, 3000):
+                raise RuntimeError("no arm motion within 3000 ticks")
+            if "motion" not in marks:
+                raise RuntimeError("the cycle ended before any arm motion (no grasp planned)")
+            samples.append((marks["motion"] - marks["ack"]) * 1000.0)
+            robot_s.append(marks["motion_robot"] - marks["ack_robot"])
+        finally:
+            stack.close()
+    return {**_figure(samples), "robot_time_s": round(statistics.median(robot_s), 4),
+            "scene": f"{scene[0]} seed {scene[1]}", "camera": f"{camera_size[0]}x{camera_size[1]}"}
+
+
+def run(weights: str | Path | None = None, ticks: int = 2000, runs: int = 3, **options) -> dict:
+    """Both figures; ``weights`` is the grasp network (None: the shipped weights)."""
+    return {
+        "tick_overhead": tick_overhead(ticks=ticks),
+        "instruction_to_first_motion": instruction_to_first_motion(weights=weights, runs=runs, **options),
+    }
