@@ -1,8 +1,8 @@
 """Speed figures of the simulated workcell (``executive bench``): scene build, frame render, simulation rate.
 
 ``run()`` returns a dict of figures; times are in ms as {"median": ..., "p90": ...};
-``sim_speed`` is simulated seconds per wall second while the arm executes a
-trajectory (and the gripper controller runs) in a cluttered scene.
+``sim_speed_<scene>`` is simulated seconds per wall second while the arm executes a
+trajectory (and the gripper controller runs) in that scene.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ def _sweep(arm, duration: float) -> JointTrajectory:
     return JointTrajectory(arm.joint_names, times, q0 + phase * np.array([0.5, -0.3, 0.3, 0.4, 0.3, 0.4]))
 
 
-def run(repeats: int = 5, frames: int = 10, trajectory_s: float = 4.0, seed: int = 0) -> dict:
+def run(repeats: int = 5, frames: int = 10, trajectory_s: float = 4.0, seed: int = 0, speed_scenes=("single", "cluttered")) -> dict:
     """Measure scene build time per scene type, render time per frame at 640x480 and 224x224, and simulation speed."""
     figures: dict = {}
     for name in SCENE_NAMES:
@@ -54,14 +54,16 @@ def run(repeats: int = 5, frames: int = 10, trajectory_s: float = 4.0, seed: int
                 cell.robot.advance(cell.world.dt)  # a new physics state: no cached render
                 samples.append(_timed(cell.robot.camera.capture))
             figures[f"render_{width}x{height}_ms"] = _figure(samples)
-    with SimWorkcell("cluttered", seed=seed, camera_size=(64, 48)) as cell:
-        arm = cell.robot.arm
-        arm.execute(_sweep(arm, trajectory_s))
-        start_sim, start_wall = cell.robot.now(), time.perf_counter()
-        while arm.status().state == MotionState.MOVING:
-            cell.robot.advance(0.05)
-        wall = time.perf_counter() - start_wall
-        simulated = cell.robot.now() - start_sim
-        figures["sim_speed"] = {"sim_s_per_wall_s": simulated / wall, "step_ms": wall / (simulated * cell.world.rate_hz) * 1000.0,
-                                "max_tracking_error_rad": arm.status().max_tracking_error}
+    for name in speed_scenes:
+        with SimWorkcell(name, seed=seed, camera_size=(64, 48)) as cell:
+            arm = cell.robot.arm
+            arm.execute(_sweep(arm, trajectory_s))
+            start_sim, start_wall = cell.robot.now(), time.perf_counter()
+            while arm.status().state == MotionState.MOVING:
+                cell.robot.advance(0.05)
+            wall = time.perf_counter() - start_wall
+            simulated = cell.robot.now() - start_sim
+            figures[f"sim_speed_{name}"] = {
+                "sim_s_per_wall_s": simulated / wall, "step_ms": wall / (simulated * cell.world.rate_hz) * 1000.0,
+                "objects": len(cell.objects), "max_tracking_error_rad": arm.status().max_tracking_error}
     return figures
