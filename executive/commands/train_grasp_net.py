@@ -1,0 +1,123 @@
+"""``executive train-grasp-net``: render labelled grasp data from the simulation and/or train the grasp network on it.
+
+Typical use (the shipped weights were made this way; see perception/weights/grasp_net.json)::
+
+    executive train-grasp-net --data /work/data/grasp --generate 1200 --trials 150
+    executive train-grasp-net --data /work/data/grasp --out perception/weights/grasp_net.pt --epochs 12
+
+``--resume`` continues an interrupted training from its last finished epoch;
+generation resumes by itself (images already on disk are kept).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from executive.errors import UserError
+
+NAME = "train-grasp-net"
+HELP = ("Render labelled grasp data from the simulated workcell (--generate N, --trials N) and/or train the "
+        "grasp network on it (--out FILE).")
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_REFERENCE = REPO_ROOT.parent / "shared" / "models" / "grconvnet3-cornell-rgbd-ch16.pt"
+SPLIT_SHARES = (0.75, 0.10, 0.15)  # train, val (image split), test (held-out objects)
+
+
+def _shard(text: str) -> tuple[int, int]:
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected I/N (e.g. 0/2), got {text!r}") from None
+    if not 0 <= i < n:
+        raise argparse.ArgumentTypeError(f"shard {text}: need 0 <= I < N")
+    return i, n
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--data", type=Path, required=True, help="data folder (train/, val/, test/, manifest.json); keep it outside git")
+    parser.add_argument("--out", type=Path, help="weights file to train (metadata goes beside it as .json)")
+    parser.add_argument("--epochs", type=int, default=12, help="training epochs (default 12)")
+    parser.add_argument("--resume", action="store_true", help="continue the training checkpoint in --run-dir")
+    parser.add_argument("--generate", type=int, metavar="N",
+                        help="first render N labelled images into --data (75%% train, 10%% val, 15%% held-out-object test)")
+    parser.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
+                        help="with --generate: render only shard I of N (run N processes, then once without --shard)")
+    parser.add_argument("--trials", type=int, default=0, metavar="N",
+                        help="check N sampled labels by simulated pick trials (recorded in the manifest)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the data and of training (default 0)")
+    parser.add_argument("--channel-size", type=int, default=8, help="GR-ConvNet channel size (default 8)")
+    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
+    parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
+                        help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")
+    parser.add_argument("--evaluate-only", action="store_true",
+                        help="skip training: evaluate --out and the reference and rewrite the metadata")
+
+
+def _command_line() -> str:
+    return "executive " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def run(args: argparse.Namespace) -> int:
+    from perception.errors import PerceptionError
+    from perception.grasp_data import GeneratorParams, generate_dataset, manifest_path, trial_check_labels
+    from perception.grasp_training import (
+        Progress,
+        TrainConfig,
+        accuracy_table,
+        format_table,
+        train,
+        weights_metadata,
+    )
+
+    if args.generate is None and args.out is None and not args.trials:
+        raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
+    try:
+        if args.generate is not None:
+            if args.generate < 10:
+                raise UserError(f"--generate {args.generate}: need at least 10 images for train/val/test splits")
+            n_val = max(1, round(SPLIT_SHARES[1] * args.generate))
+            n_test = max(1, round(SPLIT_SHARES[2] * args.generate))
+            params = GeneratorParams(n_train=args.generate - n_val - n_test, n_val=n_val, n_test=n_test, seed=args.seed)
+            bar = Progress(args.generate if args.shard[1] == 1 else args.generate // args.shard[1], "generate")
+            result = generate_dataset(args.data, params, progress=lambda done, total: bar.update(done // args.shard[1]),
+                                      shard=args.shard)
+            print(f"wrote {args.data}: " + json.dumps(result["counts"]))
+            if args.shard[1] == 1:
+                manifest = json.loads(manifest_path(args.data).read_text())
+                manifest["command"] = _command_line()
+                manifest_path(args.data).write_text(json.dumps(manifest, indent=1))
+        if args.trials:
+            bar = Progress(args.trials, "trials")
+            trial_check_labels(args.data, args.trials, seed=args.seed, progress=bar.update)
+        if args.out is None:
+            return 0
+        config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
+                             channel_size=args.channel_size, seed=args.seed, num_threads=args.threads)
+        metadata_file = Path(args.out).with_suffix(".json")
+        if args.evaluate_only:
+            if not metadata_file.is_file():
+                raise UserError(f"--evaluate-only: {metadata_file} is missing; train first")
+            previous = json.loads(metadata_file.read_text())
+            result = {"best_epoch": previous["training"]["best_epoch"], "history": previous["training"]["history"]}
+            commands = previous["commands"]
+        else:
+            result = train(args.data, args.out, config, resume=args.resume, run_dir=args.run_dir)
+            commands = [_command_line()]
+        manifest_file = manifest_path(args.data)
+        manifest = json.loads(manifest_file.read_text()) if manifest_file.is_file() else {}
+        if manifest.get("command") and manifest["command"] not in commands:
+            commands = [manifest["command"]] + commands
+        table = accuracy_table(args.out, args.data, args.reference)
+        print(format_table(table))
+        metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands)
+        metadata_file.write_text(json.dumps(metadata, indent=1) + "\n")
+        print(f"wrote {args.out} and {metadata_file}")
+    except PerceptionError as exc:
+        raise UserError(str(exc)) from exc
+    return 0
