@@ -27,7 +27,7 @@ def draw_cycle(rgb: np.ndarray, mask: np.ndarray | None, raw: Grasp2D | None, co
     image = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
     if mask is not None and mask.any():
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        cv2.drawContours(image, contours, -1, MASK_COLOUR, 1)
+        cv2.drawContours(image, contours, -1, MASK_COLOUR, 2)
     for grasp, colour in ((raw, RAW_COLOUR), (corrected, CORRECTED_COLOUR)):
         if grasp is not None:
             corners = np.round(grasp_corners(grasp)).astype(np.int32)

@@ -93,7 +93,11 @@ class Runner:
         while True:
             if self._interrupted is not None:
                 return self._shutdown(self._interrupted)
-            self.step()
+            try:
+                self.step()
+            except BaseException:
+                self.stack.robot.arm.stop()  # whatever went wrong, the arm does not keep moving
+                raise
             if self.finished:
                 self.stack.robot.arm.stop()
                 return EXIT_OK

@@ -8,7 +8,9 @@ walks the file itself, keeping line numbers, and raises ``UserError`` with
 ``FILE:LINE: what is wrong`` for: XML syntax, unknown node type, unknown port
 or attribute, missing required port, a value of the wrong type, a missing
 subtree, a wrong number of children. Only a file that passes is handed to the
-parser, so nothing moves before the whole tree is known to be well formed.
+parser; the built tree is then checked for data flow (every required input
+reads a key some output writes), so nothing moves before the whole tree is
+known to be well formed.
 """
 from __future__ import annotations
 
@@ -21,6 +23,7 @@ from pathlib import Path
 
 import py_trees
 from py_trees.parsers import behaviour_tree_xml as bt_xml
+from py_trees.ports import CONST_PREFIX, PortsMixin
 from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
 from executive.errors import UserError
@@ -285,15 +288,54 @@ def validate_tree_file(path: Path, registry: dict) -> str:
     return _Validator(Path(path), registry).check()
 
 
+def _element_lines(validator: _Validator) -> dict[str, list[Element]]:
+    """Elements by their ``name`` attribute, to point at the line of a node of the built tree."""
+    named: dict[str, list[Element]] = {}
+
+    def walk(element: Element) -> None:
+        if "name" in element.attrib:
+            named.setdefault(element.attrib["name"], []).append(element)
+        for child in element.children:
+            walk(child)
+
+    for tree in validator.trees.values():
+        walk(tree)
+    return named
+
+
+def check_data_flow(root: py_trees.behaviour.Behaviour, validator: _Validator) -> None:
+    """Every required input port (without default or constant) must read a key some node's output writes."""
+    nodes = [node for node in root.iterate() if isinstance(node, PortsMixin)]
+    written = {node._get_blackboard_key(port) for node in nodes for port in node.output_ports()}
+    named = _element_lines(validator)
+    for node in nodes:
+        for port, info in node.input_ports().items():
+            if not info.required or info.has_default:
+                continue
+            key = node._get_blackboard_key(port)
+            if CONST_PREFIX in key or key in written:
+                continue
+            label = node.name.rsplit(".", 1)[-1]
+            elements = named.get(label, [])
+            element = elements[0] if len(elements) == 1 else None
+            raise _error(
+                element, validator.path,
+                f"{node.behaviour_class_name} '{label}': input port '{port}' reads {key}, which no node writes "
+                "(wire it to an output's key)",
+            )
+
+
 def load_tree(path: Path | str | None = None, registry: dict | None = None) -> py_trees.trees.BehaviourTree:
     """Validate, then build the tree with py_trees' XML parser; the blackboard starts empty."""
     if registry is None:
         from executive.behaviours import REGISTRY as registry
     path = Path(path) if path is not None else TREE_FILE
-    main = validate_tree_file(path, registry)
+    validator = _Validator(path, registry)
+    main = validator.check()
     py_trees.blackboard.Blackboard.clear()
     try:
         root = bt_xml.parse_behaviour_tree_xml(str(path), main_tree_id=main, node_registry=registry)
     except (ValueError, TypeError, KeyError, NotImplementedError, AssertionError, bt_xml.XMLParserError) as exc:
         raise UserError(f"{path}: {exc}") from None
+    check_data_flow(root, validator)
     return py_trees.trees.BehaviourTree(root)

@@ -74,6 +74,14 @@ def test_broken_tree_rejected_with_file_and_line(tmp_path, body, line, words):
     assert "\n" not in message
 
 
+def test_an_input_nobody_writes_is_rejected_with_its_line(tmp_path):
+    text = (TREES / "grasp_cycle.xml").read_text().replace('<Plan name="Plan" grasp_pose="{grasp_pose}"', '<Plan name="Plan" grasp_pose="{grasp_poze}"')
+    line = next(i for i, l in enumerate(text.splitlines(), 1) if "{grasp_poze}" in l)
+    path = write(tmp_path, text)
+    with pytest.raises(UserError, match=rf"^{path}:{line}: Plan 'Plan': input port 'grasp_pose' reads /Attempt/grasp_poze, which no node writes"):
+        load_tree(path)
+
+
 def test_error_in_an_included_file_names_that_file(tmp_path):
     included = tmp_path / "attempt.xml"
     included.write_text(
