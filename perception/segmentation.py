@@ -80,6 +80,10 @@ class SegmentationParams:
     occluder_height: float = 0.008  # m above the object: something standing on it; also the height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2
+    neck_radius: int = 3  # working px: objects touching over a narrower neck are split
+    neck_min_area: int = 30  # working px a blob needs to count as an object of its own
+    neck_min_fraction: float = 0.2  # and this share of the region
+    gap: int = 2  # working px of background an object's pieces may be apart
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
     box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
     box_part_inside: float = 0.8  # fraction of a part's pixels inside the box (with margin) to count as in it
@@ -107,6 +111,8 @@ class Segmenter:
         if self.params.scale < 1:
             raise PerceptionError("bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1")
         self._rng = np.random.default_rng(0)
+        self._neck_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.params.neck_radius + 1,) * 2)
+        self._gap_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.gap + 1,) * 2)
         self._crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.crease_radius + 1,) * 2)
 
     # ----------------------------------------------------------------- public
@@ -227,7 +233,8 @@ class Segmenter:
                 "no_object_at_point",
                 f"click ({prompt.u:.0f}, {prompt.v:.0f}): nothing stands above the table there; click on an object",
             )
-        return self._object_of(scene, int(scene.parts.labels[seed]), seed)
+        blobs = self._object_of(scene, int(scene.parts.labels[seed]), seed)
+        return next((b for b in blobs if b.contains(seed)), blobs[0])
 
     def _nearest_foreground(self, scene: "_Scene", i: int, j: int) -> tuple[int, int] | None:
         """The foreground pixel nearest to (i, j) within the click radius, preferring larger parts
@@ -243,10 +250,11 @@ class Segmenter:
         k = int(np.argmin(np.hypot(ii - i, jj - j) + speck * 2 * r))
         return int(ii[k]), int(jj[k])
 
-    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None) -> "_Region":
+    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None) -> list["_Region"]:
         """The object that part ``label`` belongs to: its parts merged, pieces split off by things
-        standing on it joined, side walls taken back. With ``box_parts`` (a flag per part: mostly inside
-        the prompt box), parts of the object's colour and height in the box join without touching it."""
+        standing on it joined, side walls taken back; several when objects of one colour touch over a neck.
+        With ``box_parts`` (a flag per part: mostly inside the prompt box), parts of the object's colour and
+        height in the box join without touching it."""
         p = self.params
         parts = scene.parts
         growth = _Growth(parts, label)
@@ -273,11 +281,39 @@ class Segmenter:
         r = p.wall_reach
         i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
         region = _Region(whole[i0:i1, j0:j1].astype(bool), i0, j0)
-        return self._take_walls(scene, region, seed)
+        return [self._take_walls(scene, blob) for blob in self._split_at_necks(region)]
+
+    def _split_at_necks(self, region: "_Region") -> list["_Region"]:
+        """Objects of one colour that touch over a narrow neck (two boxes corner to corner) come apart:
+        the blobs that survive an opening wider than the neck, each with the pixels nearest to it.
+        Thin parts (legs, tails, a tape's ring) vanish in the opening and stay with their nearest blob."""
+        p = self.params
+        mask = region.mask.astype(np.uint8)
+        opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._neck_kernel)
+        count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
+        area = int(np.count_nonzero(mask))
+        big = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= max(p.neck_min_area, p.neck_min_fraction * area)]
+        if len(big) < 2:
+            return [region]
+        # Only blobs joined by a neck split; pieces apart already (joined across an occluder) stay one object.
+        _, pieces = cv2.connectedComponents(mask, connectivity=8)
+        piece_of = [pieces[tuple(np.argwhere(labels == k)[0])] for k in big]
+        big = [k for k, piece in zip(big, piece_of) if piece_of.count(piece) >= 2]
+        if len(big) < 2:
+            return [region]
+        not_blob = np.ones_like(mask)
+        for k in big:
+            not_blob[labels == k] = 0
+        _, nearest = cv2.distanceTransformWithLabels(not_blob, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_CCOMP)
+        blobs = []
+        for k in big:
+            i, j = np.argwhere(labels == k)[0]
+            blobs.append(_Region(region.mask & (nearest == nearest[i, j]), region.i0, region.j0))
+        return blobs
 
     def _pieces_behind_occluders(self, scene: "_Scene", growth: "_Growth", inner: np.ndarray, window, seed) -> list[int]:
         """Parts of the object's colour at its height that the object reaches only across pixels standing
-        higher than it (other objects lying on it)."""
+        higher than it (other objects lying on it) or across a gap of a pixel or two."""
         p = self.params
         parts = scene.parts
         i0, i1, j0, j1 = window
@@ -289,7 +325,9 @@ class Segmenter:
         if not np.any(candidate):
             return []
         higher = scene.height[i0:i1, j0:j1] > growth.ref + p.occluder_height
-        passable = (inner.astype(bool) | higher | candidate).astype(np.uint8)
+        # Crossing a gap of a pixel or two (a thin object dipping under the foreground height, a crease).
+        near = cv2.dilate(inner.astype(np.uint8), self._gap_kernel).astype(bool)
+        passable = (near | higher | candidate).astype(np.uint8)
         fill = np.zeros((passable.shape[0] + 2, passable.shape[1] + 2), np.uint8)
         cv2.floodFill(passable, fill, (seed[1] - j0, seed[0] - i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
         reached = fill[1:-1, 1:-1].astype(bool) & candidate
@@ -378,12 +416,12 @@ class Segmenter:
                 continue
             tried += 1
             ii, jj = np.nonzero(inside == label)
-            region = self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)), box_parts)
-            covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
-            fit = _box_iou(region.bbox(), box)  # unclipped: an object reaching far out of the box does not fit it
-            region = region.clipped(*window)
-            if region is not None and fit > best_fit:
-                best_fit, best = fit, region
+            for region in self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)), box_parts):
+                covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
+                fit = _box_iou(region.bbox(), box)  # unclipped: an object reaching far out of the box does not fit it
+                region = region.clipped(*window)
+                if region is not None and fit > best_fit:
+                    best_fit, best = fit, region
         if best is None:
             raise PerceptionError(
                 "no_object_in_box",
@@ -398,7 +436,7 @@ class Segmenter:
         return (max(0.0, prompt.u0 / s), max(0.0, prompt.v0 / s), min(float(cols), prompt.u1 / s), min(float(rows), prompt.v1 / s))
 
     # ------------------------------------------------------------ clean up
-    def _take_walls(self, scene: "_Scene", region: "_Region", seed: tuple[int, int]) -> "_Region":
+    def _take_walls(self, scene: "_Scene", region: "_Region") -> "_Region":
         """Add the foreground pixels next to the region that lie under its footprint on the plane and
         not above its top: the object's visible side walls, cut from the top by the depth-continuity test."""
         p = self.params
@@ -428,7 +466,8 @@ class Segmenter:
         grown = inner.astype(np.uint8)
         grown[ci[under], cj[under]] = 1
         fill = np.zeros((grown.shape[0] + 2, grown.shape[1] + 2), np.uint8)
-        cv2.floodFill(grown, fill, (seed[1] - region.j0, seed[0] - region.i0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+        i, j = np.argwhere(inner)[0]
+        cv2.floodFill(grown, fill, (int(j), int(i)), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
         return _Region(fill[1:-1, 1:-1].astype(bool) | inner, region.i0, region.j0)
 
     def _fill_small_holes(self, scene: "_Scene", region: "_Region") -> "_Region":
@@ -503,6 +542,10 @@ class _Region:
     @property
     def cols(self) -> slice:
         return slice(self.j0, self.j0 + self.mask.shape[1])
+
+    def contains(self, pixel: tuple[int, int]) -> bool:
+        i, j = pixel[0] - self.i0, pixel[1] - self.j0
+        return 0 <= i < self.mask.shape[0] and 0 <= j < self.mask.shape[1] and bool(self.mask[i, j])
 
     def bbox(self) -> tuple[float, float, float, float]:
         """(u0, v0, u1, v1) in working pixels, pixel edges included."""
