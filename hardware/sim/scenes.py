@@ -47,6 +47,8 @@ from hardware.sim.objects import (
 from hardware.sim.world import SimWorld
 
 SCENE_NAMES = ("single", "cluttered", "stacked")
+# The scene `executive run` uses when none is given: five objects of the paper's categories, apart.
+DEFAULT_SCENE_FILE = Path(__file__).with_name("default_scene.json")
 SHAPE_PROBABILITY = 0.15  # share of random pybullet shapes among sampled objects
 SHAPE_EXTENT_RANGE = (0.05, 0.08)  # m, largest side of a sampled random shape
 STACK_BASES = ("box", "tape", "turtle", "crocodile", "mango", "bottle")
@@ -119,8 +121,9 @@ def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
 class _Sampler:
     """Draws one candidate scene into a fresh private world (table only) and checks that it settles."""
 
-    def __init__(self, name: str, seed: int, attempt: int):
+    def __init__(self, name: str, seed: int, attempt: int, category: str | None = None):
         self.rng = np.random.default_rng([seed, attempt, SCENE_NAMES.index(name)])
+        self.required_category = category  # the first freely drawn object gets it (a stacked scene's first top object)
         cfg = load_description().config["workcell"]
         self.centre = np.array(cfg["workspace_centre"], dtype=float)
         self.half_size = np.array(cfg["scene_area_size"], dtype=float) / 2.0
@@ -134,7 +137,9 @@ class _Sampler:
 
     def random_spec(self, categories=CATEGORIES) -> ObjectSpec:
         yaw = float(self.rng.uniform(-math.pi, math.pi))
-        if categories is CATEGORIES and self.rng.random() < SHAPE_PROBABILITY:
+        if categories is CATEGORIES and self.required_category is not None:
+            categories, self.required_category = (self.required_category,), None
+        elif categories is CATEGORIES and self.rng.random() < SHAPE_PROBABILITY:
             index = int(self.rng.integers(RANDOM_SHAPE_COUNT))
             target_extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
             return ObjectSpec(SHAPE, (0.0, 0.0, None), _yaw_quaternion(yaw), target_extent, urdf=random_shape_reference(index))
@@ -293,12 +298,17 @@ def _draw(name: str, sampler: _Sampler) -> bool:
 
 
 @lru_cache(maxsize=64)
-def build_scene_spec(name: str, seed: int) -> SceneSpec:
-    """The scene ``name`` (single / cluttered / stacked) for ``seed``, with settled object poses."""
+def build_scene_spec(name: str, seed: int, category: str | None = None) -> SceneSpec:
+    """The scene ``name`` (single / cluttered / stacked) for ``seed``, with settled object poses.
+
+    With ``category``, the scene holds at least one object of that category (evaluation trials per category).
+    """
     if name not in SCENE_NAMES:
         raise SceneError(f"unknown scene '{name}': use one of {', '.join(SCENE_NAMES)} or a scene file (.json)")
+    if category is not None and category not in CATEGORIES:
+        raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES)}")
     for attempt in range(MAX_ATTEMPTS):
-        sampler = _Sampler(name, int(seed), attempt)
+        sampler = _Sampler(name, int(seed), attempt, category)
         try:
             if _draw(name, sampler):
                 return SceneSpec(name, int(seed), sampler.resting_specs())

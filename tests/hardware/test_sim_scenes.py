@@ -112,3 +112,12 @@ def test_unreadable_files_and_unknown_names_fail_with_one_line(tmp_path):
         load_scene_file(tmp_path / "absent.json")
     with pytest.raises(SceneError, match="unknown scene 'kitchen'"):
         SimWorkcell("kitchen")
+
+
+def test_scene_with_a_required_category_holds_it_in_every_scene_type():
+    for name in ("single", "cluttered", "stacked"):
+        spec = build_scene_spec(name, 11, category="lemon")
+        assert "lemon" in [o.category for o in spec.objects]
+    assert build_scene_spec("cluttered", 11, category="lemon") == build_scene_spec("cluttered", 11, category="lemon")
+    with pytest.raises(SceneError, match="known categories"):
+        build_scene_spec("single", 0, category="spaceship")

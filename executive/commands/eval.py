@@ -1,0 +1,83 @@
+"""``executive eval``: grasp success per category, scene and mode in simulation (the paper's Tables 5-7)."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+NAME = "eval"
+HELP = "evaluate grasp success in simulation per category, scene type and mode, raw vs corrected"
+
+
+def _csv(choices):
+    def parse(text: str) -> tuple[str, ...]:
+        items = tuple(t.strip() for t in text.split(",") if t.strip())
+        bad = [t for t in items if t not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(choices)}, got {text!r}")
+        return items
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from executive.evaluation import MODES, SCENE_TYPES
+
+    parser.add_argument("--scenes", type=_csv(SCENE_TYPES), default=SCENE_TYPES, help="comma-separated (default: all)")
+    parser.add_argument("--modes", type=_csv(MODES), default=MODES, help="comma-separated (default: click,category)")
+    parser.add_argument("--categories", help="comma-separated subset of the ten categories (default: all)")
+    parser.add_argument("--trials", type=int, default=50, help="trials per category, scene and mode (default: 50)")
+    parser.add_argument("--seed", type=int, default=0, help="evaluation seed (default: 0)")
+    parser.add_argument("--tree", type=Path, help="tree of the corrected trials (default: trees/grasp_cycle.xml)")
+    parser.add_argument("--raw-tree", type=Path,
+                        help="tree of the raw trials (default: trees/grasp_cycle_no_correction.xml)")
+    parser.add_argument("--no-correction", action="store_true", help="run only the raw (uncorrected) grasps")
+    parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")
+    parser.add_argument("--weights", type=Path, help="grasp network weights (default: the shipped ones)")
+    parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
+    parser.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default: eval_out)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from executive.errors import UserError
+    from executive.evaluation import (failures, format_tables, progress_bar, run_trials, summarise, trial_specs,
+                                      write_outputs)
+    from hardware.sim import CATEGORIES
+
+    categories = tuple(CATEGORIES)
+    if args.categories:
+        categories = tuple(c.strip() for c in args.categories.split(","))
+        unknown = [c for c in categories if c not in CATEGORIES]
+        if unknown:
+            raise UserError(f"unknown categories {', '.join(unknown)}: known categories are {', '.join(CATEGORIES)}")
+    if args.trials < 1 or args.workers < 1:
+        raise UserError("--trials and --workers must be at least 1")
+    for option in ("tree", "raw_tree", "weights", "detector_weights"):
+        path = getattr(args, option)
+        if path is not None and not path.is_file():
+            raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
+    corrections = (False,) if args.no_correction else (True, False)
+    specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections)
+    started = time.time()
+    results = run_trials(specs, args.workers, args.weights, args.detector_weights, args.tree, args.raw_tree,
+                         progress=progress_bar)
+    table = summarise(results)
+    meta = {
+        "command": " ".join(["executive"] + sys.argv[1:]),
+        "scenes": list(args.scenes), "modes": list(args.modes), "categories": list(categories),
+        "trials": args.trials, "seed": args.seed, "workers": args.workers, "corrections": list(corrections),
+        "wall_s": round(time.time() - started, 1), "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores".strip(),
+    }
+    paths = write_outputs(results, table, args.out, meta)
+    print(format_tables(table))
+    failed = failures(results)
+    if failed:
+        print(f"\nfailures ({len(failed)}):")
+        print("\n".join(f"  {line}" for line in failed))
+    print(f"\nwrote {', '.join(str(p) for p in paths)}")
+    print(json.dumps({"trials": len(results), "successes": sum(r.success for r in results), "wall_s": meta["wall_s"]}))
+    return 0

@@ -1,0 +1,62 @@
+"""executive eval: a two-trial evaluation through the real tree writes every output, and workers do not change results."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from executive.evaluation import click_pixel, run_trials, summarise, trial_specs, write_outputs
+
+REFERENCE = Path(__file__).resolve().parents[2].parent / "shared/models/grconvnet3-cornell-rgbd-ch16.pt"
+SHIPPED = Path(__file__).resolve().parents[2] / "perception/weights/grasp_net.pt"
+WEIGHTS = None if SHIPPED.is_file() else REFERENCE
+
+
+def _comparable(result) -> dict:
+    data = asdict(result)
+    data.pop("timings_ms")  # wall-clock stage timings differ between runs by nature
+    return data
+
+
+def test_click_pixel_is_inside_the_object_and_not_always_its_centroid():
+    yy, xx = np.mgrid[0:60, 0:80]
+    visible = np.stack([xx[(xx > 20) & (xx < 50) & (yy > 10) & (yy < 40)], yy[(xx > 20) & (xx < 50) & (yy > 10) & (yy < 40)]], 1)
+    clicks = {click_pixel(visible, (60, 80), seed) for seed in range(20)}
+    assert len(clicks) > 10
+    for u, v in clicks:
+        assert 24 <= u <= 46 and 14 <= v <= 36  # inside, away from the outline by the click margin
+
+
+def test_trial_specs_pair_raw_and_corrected_on_the_same_scene():
+    specs = trial_specs(("single",), ("click",), ("box", "lemon"), trials=2, seed=0)
+    assert len(specs) == 8
+    assert [s.index for s in specs] == list(range(8))
+    for corrected, raw in zip(specs[0::2], specs[1::2]):
+        assert corrected.correction and not raw.correction
+        assert corrected.scene_seed == raw.scene_seed and corrected.category == raw.category
+    assert len({s.scene_seed for s in specs}) == 4
+
+
+@pytest.mark.skipif(WEIGHTS is not None and not WEIGHTS.is_file(), reason="no grasp network weights available")
+def test_two_trial_eval_writes_outputs_and_is_identical_for_one_and_two_workers(tmp_path):
+    specs = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0)
+    one = run_trials(specs, workers=1, weights=WEIGHTS)
+    two = run_trials(specs, workers=2, weights=WEIGHTS)
+    assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
+    for r in one:
+        assert r.instruction["op"] == "click"
+        assert r.success == (r.reason == "")
+        if r.success:
+            assert r.lifted and r.placed and r.held_s >= 2.0
+    table = summarise(one)
+    rows = table["single"]["click"]["rows"]
+    assert rows[0]["category"] == "box" and rows[0]["corrected"]["trials"] == 1 and rows[0]["raw"]["trials"] == 1
+    paths = write_outputs(one, table, tmp_path, {"command": "test"})
+    assert {p.name for p in paths} == {"results.json", "results.csv", "success_single_click.png"}
+    assert all(p.stat().st_size > 0 for p in paths)
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert len(data["trials"]) == 2 and data["table"]["single"]["click"]["average"]["corrected"]["trials"] == 1
+    assert len((tmp_path / "results.csv").read_text().strip().splitlines()) == 3
