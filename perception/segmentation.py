@@ -145,7 +145,6 @@ class Segmenter:
         depth[~np.isfinite(depth)] = 0.0
         # A 3x3 median removes sensor holes and single-pixel spikes but keeps depth steps sharp.
         depth = cv2.medianBlur(depth, 3)
-        rgb = cv2.medianBlur(_subsample(np.asarray(frame.rgb), s), 3)
         valid = depth > 0
         depth[~valid] = np.nan
         K = np.asarray(frame.K, dtype=np.float64)
@@ -169,19 +168,35 @@ class Segmenter:
             h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
 
         foreground = h > p.foreground_height  # NaN compares False: no depth, no foreground
+        # The graph is built only around the foreground (with room for the crease filter).
+        rows, cols = foreground.shape
+        fj, fi, fw, fh = cv2.boundingRect(foreground.astype(np.uint8))
+        m = p.crease_radius + 1
+        r0, r1 = max(0, fi - m), max(min(rows, fi + fh + m), max(0, fi - m) + 1)
+        c0, c1 = max(0, fj - m), max(min(cols, fj + fw + m), max(0, fj - m) + 1)
+        crop = (slice(r0, r1), slice(c0, c1))
+        hc, fg = h[crop], foreground[crop]
+        rgb = cv2.medianBlur(_subsample(np.asarray(frame.rgb), s)[crop], 3)
         # Creases (the height dips between two rounded objects that touch) separate objects of one colour.
-        filled = np.where(foreground, h, np.float32(0.0))
+        filled = np.where(fg, hc, np.float32(0.0))
         crease = cv2.morphologyEx(filled, cv2.MORPH_BLACKHAT, self._crease_kernel) > p.crease_depth
-        nodes = foreground & ~crease
+        nodes = fg & ~crease
         # Links between 4-neighbours: both nodes, depth-continuous, colour-similar.
-        link_x = _links(h[:, 1:], h[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & nodes[:, 1:] & nodes[:, :-1]
-        link_y = _links(h[1:], h[:-1], rgb[1:], rgb[:-1], p) & nodes[1:] & nodes[:-1]
-        graph = np.zeros((2 * depth.shape[0] - 1, 2 * depth.shape[1] - 1), np.uint8)
+        lx = _links(hc[:, 1:], hc[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & nodes[:, 1:] & nodes[:, :-1]
+        ly = _links(hc[1:], hc[:-1], rgb[1:], rgb[:-1], p) & nodes[1:] & nodes[:-1]
+        graph = np.zeros((2 * nodes.shape[0] - 1, 2 * nodes.shape[1] - 1), np.uint8)
         graph[0::2, 0::2] = nodes
-        graph[0::2, 1::2] = link_x
-        graph[1::2, 0::2] = link_y
-        count, labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
-        parts = _Parts(labels[0::2, 0::2], count, h, rgb, p.merge_step)
+        graph[0::2, 1::2] = lx
+        graph[1::2, 0::2] = ly
+        count, crop_labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
+        crop_labels = crop_labels[0::2, 0::2]
+        labels = np.zeros((rows, cols), np.int32)
+        labels[crop] = crop_labels
+        link_x = np.zeros((rows, cols - 1), bool)
+        link_x[r0:r1, c0 : c1 - 1] = lx
+        link_y = np.zeros((rows - 1, cols), bool)
+        link_y[r0 : r1 - 1, c0:c1] = ly
+        parts = _Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step)
         return _Scene(depth, valid, h, foreground, link_x, link_y, parts, T_plane_camera, ray_x, ray_y, s)
 
     def _fit_plane(self, depth, valid, ray_x, ray_y) -> np.ndarray:
@@ -266,8 +281,8 @@ class Segmenter:
             self._merge_parts(parts, growth, [int(b) for b in mates])
         rows, cols = parts.labels.shape
         for _ in range(p.occluder_rounds):
-            whole = growth.member[parts.labels]
-            j, i, w, h = cv2.boundingRect(whole)
+            whole = parts.paint(growth.member)
+            j, i, w, h = parts.bounding_rect(whole)
             r = p.occluder_reach
             i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
             found = self._pieces_behind_occluders(scene, growth, whole[i0:i1, j0:j1], (i0, i1, j0, j1), seed)
@@ -276,8 +291,8 @@ class Segmenter:
             for b in found:
                 growth.add(b)
             self._merge_parts(parts, growth, found)
-        whole = growth.member[parts.labels]
-        j, i, w, h = cv2.boundingRect(whole)
+        whole = parts.paint(growth.member)
+        j, i, w, h = parts.bounding_rect(whole)
         r = p.wall_reach
         i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
         region = _Region(whole[i0:i1, j0:j1].astype(bool), i0, j0)
@@ -598,8 +613,14 @@ class _Parts:
     """The graph's components ("parts": pieces of surface of one colour without depth steps) with their
     pixel count, colour sum, mean height, and the boundaries between them."""
 
-    def __init__(self, labels: np.ndarray, count: int, h: np.ndarray, rgb: np.ndarray, step: float):
+    def __init__(self, labels: np.ndarray, crop_labels: np.ndarray, origin: tuple[int, int], count: int,
+                 h: np.ndarray, rgb: np.ndarray, step: float):
+        """``labels`` over the working image; ``crop_labels``, ``h``, ``rgb`` over the window holding all
+        parts, whose top-left working pixel is ``origin`` (row, column)."""
         self.labels, self.count = labels, count
+        self._crop_labels = crop_labels
+        self._r0, self._c0 = origin
+        labels = crop_labels
         where = np.flatnonzero(labels)
         flat = labels.ravel()[where]
         self.area = np.bincount(flat, minlength=count)
@@ -630,6 +651,19 @@ class _Parts:
         self._by_lo, self._lo_sorted = order_lo, self._pair_lo[order_lo]
         self._by_hi, self._hi_sorted = order_hi, self._pair_hi[order_hi]
         self._cache: dict[int, dict[int, tuple[int, float, float]]] = {}
+
+    def paint(self, flags: np.ndarray) -> np.ndarray:
+        """uint8 working image: 1 where the part's flag is set (parts live in the crop, nothing outside)."""
+        out = np.zeros(self.labels.shape, np.uint8)
+        h, w = self._crop_labels.shape
+        out[self._r0 : self._r0 + h, self._c0 : self._c0 + w] = flags[self._crop_labels]
+        return out
+
+    def bounding_rect(self, painted: np.ndarray) -> tuple[int, int, int, int]:
+        """cv2.boundingRect of a painted image, looking only inside the crop."""
+        h, w = self._crop_labels.shape
+        j, i, bw, bh = cv2.boundingRect(painted[self._r0 : self._r0 + h, self._c0 : self._c0 + w])
+        return j + self._c0, i + self._r0, bw, bh
 
     def neighbours(self, a: int) -> dict[int, tuple[int, float, float]]:
         """Parts bordering part ``a``: {label: (boundary pixels, mean rise of that part over a, continuous fraction)}."""
