@@ -283,6 +283,32 @@ class _Validator:
             raise _error(element, element.file, f"{element.tag}: a control node needs children")
 
 
+def nodes_model_xml(registry: dict) -> str:
+    """The registry as a BehaviorTree.CPP ``<TreeNodesModel>``, so Groot2 shows each node's ports when editing."""
+    from xml.sax.saxutils import escape, quoteattr
+
+    lines = ["<TreeNodesModel>"]
+    for tag, cls in sorted(registry.items()):
+        kind = (
+            "Decorator" if issubclass(cls, py_trees.decorators.Decorator)
+            else "Control" if issubclass(cls, py_trees.composites.Composite)
+            else "Action"
+        )
+        lines.append(f"  <{kind} ID={quoteattr(tag)}>")
+        ports = [("input_port", name, info) for name, info in cls.input_ports().items()]
+        ports += [("output_port", name, info) for name, info in cls.output_ports().items()]
+        for direction, name, info in ports:
+            default = f" default={quoteattr(str(info.default_value))}" if info.has_default else ""
+            type_name = getattr(info.data_type, "__name__", str(info.data_type))
+            lines.append(f"    <{direction} name={quoteattr(name)} type={quoteattr(type_name)}{default}>"
+                         f"{escape(info.description)}</{direction}>")
+        for name, param in _config_parameters(cls).items():
+            lines.append(f"    <input_port name={quoteattr(name)} default={quoteattr(str(param.default))}/>")
+        lines.append(f"  </{kind}>")
+    lines.append("</TreeNodesModel>")
+    return "\n".join(lines)
+
+
 def validate_tree_file(path: Path, registry: dict) -> str:
     """Check the file against the registry; return the main tree's ID or raise UserError (FILE:LINE: problem)."""
     return _Validator(Path(path), registry).check()

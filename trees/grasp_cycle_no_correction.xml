@@ -67,4 +67,83 @@
       <Execute name="Place" plan="{plan}" phase="place"/>
     </Sequence>
   </BehaviorTree>
+  <!-- Node types and ports for Groot2, as printed by the nodes-model option of `executive show`. -->
+  <TreeNodesModel>
+    <Action ID="AwaitInstruction">
+      <output_port name="instruction" type="Instruction">the instruction this cycle serves</output_port>
+    </Action>
+    <Decorator ID="BoundedRetry">
+      <input_port name="attempts" default="3"/>
+      <input_port name="give_up_on" default=""/>
+    </Decorator>
+    <Action ID="CorrectPose">
+      <input_port name="frame" type="RGBDFrame"></input_port>
+      <input_port name="mask" type="TargetMask"></input_port>
+      <input_port name="candidates" type="list"></input_port>
+      <input_port name="candidate_index" type="int"></input_port>
+      <output_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</output_port>
+      <output_port name="grasp" type="Grasp2D">the grasp to execute (corrected or raw)</output_port>
+      <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
+    </Action>
+    <Action ID="Execute">
+      <input_port name="plan" type="PickPlacePlan"></input_port>
+      <input_port name="phase" type="str" default="pick">pick | lift | place</input_port>
+    </Action>
+    <Action ID="GoHome">
+      <input_port name="tolerance" type="float" default="0.02">rad per joint counted as home</input_port>
+    </Action>
+    <Action ID="GraspVerify">
+      <input_port name="settle_s" type="float" default="0.3">robot seconds to wait before checking</input_port>
+      <input_port name="min_opening" type="float" default="0.004">m; a closer grip holds nothing</input_port>
+      <input_port name="timeout_s" type="float" default="2.0">robot seconds to wait for the fingers to rest</input_port>
+    </Action>
+    <Action ID="NextCandidate">
+      <input_port name="candidates" type="list"></input_port>
+      <input_port name="index" type="int"></input_port>
+      <output_port name="next_index" type="int"></output_port>
+    </Action>
+    <Action ID="OpenGripper">
+    </Action>
+    <Action ID="Perceive">
+      <output_port name="frame" type="RGBDFrame">the RGB-D frame perceived</output_port>
+      <output_port name="maps" type="GraspMaps">grasp quality / angle / width per pixel</output_port>
+    </Action>
+    <Action ID="Plan">
+      <input_port name="grasp_pose" type="GraspPose"></input_port>
+      <output_port name="plan" type="PickPlacePlan">pick / lift / place steps</output_port>
+    </Action>
+    <Control ID="RecoveryNode">
+      <input_port name="retries" default="3"/>
+      <input_port name="recover_on" default=""/>
+    </Control>
+    <Action ID="ReportResult">
+      <input_port name="instruction" type="Instruction"></input_port>
+      <input_port name="success" type="bool" default="True">whether this branch reports a success</input_port>
+    </Action>
+    <Action ID="Retreat">
+      <input_port name="distance" type="float" default="0.1">m, straight up</input_port>
+    </Action>
+    <Action ID="SelectTarget">
+      <input_port name="instruction" type="Instruction"></input_port>
+      <input_port name="frame" type="RGBDFrame"></input_port>
+      <input_port name="maps" type="GraspMaps"></input_port>
+      <input_port name="k" type="int" default="5">grasp candidates to keep</input_port>
+      <input_port name="search_radius_m" type="float" default="0.08">on a retry, how far from its last place a clicked target is looked for</input_port>
+      <output_port name="mask" type="TargetMask"></output_port>
+      <output_port name="candidates" type="list">Grasp2D candidates inside the mask, best first</output_port>
+      <output_port name="candidate_index" type="int">the candidate being tried</output_port>
+    </Action>
+    <Action ID="UntilCancelled">
+      <input_port name="instruction" type="Instruction"></input_port>
+    </Action>
+    <Action ID="UseRawGrasp">
+      <input_port name="frame" type="RGBDFrame"></input_port>
+      <input_port name="mask" type="TargetMask"></input_port>
+      <input_port name="candidates" type="list"></input_port>
+      <input_port name="candidate_index" type="int"></input_port>
+      <output_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</output_port>
+      <output_port name="grasp" type="Grasp2D">the grasp to execute (corrected or raw)</output_port>
+      <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
+    </Action>
+  </TreeNodesModel>
 </root>

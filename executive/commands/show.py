@@ -12,6 +12,8 @@ HELP = "validate a tree file and print its structure (optionally write it as a G
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
     parser.add_argument("--dot", type=Path, metavar="FILE", help="also write the tree as a Graphviz dot file")
+    parser.add_argument("--nodes-model", action="store_true",
+                        help="print the project's node types as a Groot2 <TreeNodesModel> instead of the tree")
 
 
 def short_names(text: str) -> str:
@@ -22,8 +24,13 @@ def short_names(text: str) -> str:
 def run(args: argparse.Namespace) -> int:
     import py_trees
 
-    from executive.tree_loading import TREE_FILE, load_tree
+    from executive.tree_loading import TREE_FILE, load_tree, nodes_model_xml
 
+    if args.nodes_model:
+        from executive.behaviours import REGISTRY
+
+        print(nodes_model_xml(REGISTRY))
+        return 0
     path = args.tree or TREE_FILE
     tree = load_tree(path)
     print(f"{path}: valid")

@@ -128,3 +128,13 @@ def test_cli_show_prints_the_tree_and_writes_dot(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "--> Perceive" in out and "/_/ CancelGuard" in out
     assert dot.read_text().startswith("digraph")
+
+
+@pytest.mark.parametrize("name", ["grasp_cycle.xml", "grasp_cycle_no_correction.xml"])
+def test_embedded_groot2_nodes_model_matches_the_registry(name):
+    from executive.behaviours import REGISTRY
+    from executive.tree_loading import nodes_model_xml
+
+    text = (TREES / name).read_text()
+    embedded = text[text.index("<TreeNodesModel>"): text.index("</TreeNodesModel>") + len("</TreeNodesModel>")]
+    assert [line.strip() for line in embedded.splitlines()] == [line.strip() for line in nodes_model_xml(REGISTRY).splitlines()]
