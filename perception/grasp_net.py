@@ -350,8 +350,12 @@ class GraspNetwork:
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None, *, num_threads: int | None = None, fold: bool = True,
-             channels_last: bool = True, postprocess: PostprocessParams = PostprocessParams()) -> "GraspNetwork":
-        """Load a checkpoint (None = the shipped perception/weights/grasp_net.pt)."""
+             channels_last: bool = True, postprocess: PostprocessParams = PostprocessParams(),
+             crop_size: int = NET_INPUT_SIZE) -> "GraspNetwork":
+        """Load a checkpoint (None = the shipped perception/weights/grasp_net.pt).
+
+        crop_size: camera pixels of the centred square the network sees (resized to 224).
+        """
         if path is None:
             if not DEFAULT_WEIGHTS.is_file():
                 raise PerceptionError("missing_weights", f"no shipped grasp network weights at {DEFAULT_WEIGHTS}: "
@@ -360,7 +364,8 @@ class GraspNetwork:
         path = Path(path)
         model = network_from_state_dict(read_checkpoint(path), source=str(path))
         configure_threads(num_threads)
-        return cls(model, str(path), fold=fold, channels_last=channels_last, postprocess=postprocess)
+        return cls(model, str(path), fold=fold, channels_last=channels_last, postprocess=postprocess,
+                   crop_size=crop_size)
 
     @classmethod
     def untrained(cls, channel_size: int = 16, seed: int = 0, **kwargs) -> "GraspNetwork":
@@ -371,8 +376,9 @@ class GraspNetwork:
                    **kwargs)
 
     def default_crop(self, frame: RGBDFrame) -> CropTransform:
-        """The centred crop the network sees (crop_size camera px, resized to 224)."""
-        return CropTransform.centered((frame.height, frame.width), self.crop_size, NET_INPUT_SIZE)
+        """The centred crop the network sees (crop_size camera px, or the image's short side if smaller)."""
+        size = min(self.crop_size, frame.height, frame.width)
+        return CropTransform.centered((frame.height, frame.width), size, NET_INPUT_SIZE)
 
     def infer(self, x: np.ndarray | torch.Tensor) -> np.ndarray:
         """Raw network output for one 4x224x224 input: 4x224x224 float32 (quality, cos, sin, width)."""

@@ -196,3 +196,12 @@ def test_thread_count_is_capped_but_never_raised_behind_the_callers_back():
         assert configure_threads() <= min(4, os.cpu_count())
     finally:
         torch.set_num_threads(before)
+
+
+def test_small_images_are_seen_whole_and_resized():
+    net = GraspNetwork(_random_bn_network(4), "test")
+    frame = _frame(h=120, w=160)
+    crop = net.default_crop(frame)
+    assert (crop.size, crop.u0, crop.v0, crop.out_size) == (120, 20, 0, 224)
+    maps = net.predict(frame)
+    assert maps.quality.shape == (120, 160) and maps.quality[:, :20].max() == 0 and maps.quality[:, 20:140].max() > 0
