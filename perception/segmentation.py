@@ -10,14 +10,22 @@ whose weights cannot be had here):
    frame seen through ``frame.T_base_camera``; when that plane does not carry the scene
    (an image without a known camera pose, e.g. Cornell), a RANSAC plane fit on the depth.
 2. Foreground = higher than the depth noise above the plane.
-3. A pixel graph over the foreground whose links join neighbours that are depth-continuous
-   and colour-similar; touching objects of different colour or height, and an object stacked
-   on another (a depth step), fall into different components.
-4. Point prompt: the component of the clicked pixel. Box prompt: the component whose extent
-   matches the box best. Object side walls, steep in the image and therefore cut from the top
-   by the depth-continuity test, are taken back when they lie under the object's footprint
-   on the plane and not above its highest point.
-5. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
+3. A pixel graph over the foreground whose links join 4-neighbours that are depth-continuous
+   and colour-similar, with creases (height dips between two rounded objects that touch) cut
+   out; its components are "parts": pieces of surface of one colour without depth steps.
+4. Parts are merged into objects: a neighbouring part joins when its chromaticity matches
+   (shading changes brightness, not chromaticity), their boundary is partly depth-continuous,
+   and it is neither well above behind a depth step (an object standing on this one), nor a
+   steep wall reached by climbing (the side of such an object), nor a large surface well below
+   (the object underneath). Pieces of the object split apart by something standing on it, or
+   by a gap of a pixel or two, are joined when they lie at the object's height; for a box
+   prompt, same-coloured parts at that height inside the box join as well. Objects of one
+   colour that touch over a narrow neck are split at the neck.
+5. Point prompt: the object of the clicked part. Box prompt: of the objects of the parts with
+   most pixels in the box, the one whose extent matches the box best. Side walls, steep in the
+   image and therefore cut from the top by the continuity test, are taken back when they lie
+   under the object's footprint on the plane and not above its highest point.
+6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
    resolution, and the score rates how much of the mask boundary lies on real edges
    and how compact the mask is.
 
@@ -79,7 +87,7 @@ class SegmentationParams:
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
     occluder_height: float = 0.008  # m above the object: something standing on it; also the height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
-    occluder_rounds: int = 2
+    occluder_rounds: int = 2  # searches for pieces beyond occluders (each may reveal more occluders)
     neck_radius: int = 3  # working px: objects touching over a narrower neck are split
     neck_min_area: int = 30  # working px a blob needs to count as an object of its own
     neck_min_fraction: float = 0.2  # and this share of the region
@@ -99,7 +107,8 @@ _PLANE_MODES = ("auto", "known", "fit")
 
 
 class Segmenter:
-    """Depth-and-colour promptable segmenter; holds its parameters and a random generator for RANSAC."""
+    """Depth-and-colour promptable segmenter; holds its parameters and structuring elements.
+    ``segment`` keeps no state between calls (safe to call from a worker thread)."""
 
     def __init__(self, params: SegmentationParams | None = None):
         self.params = params or SegmentationParams()
@@ -110,7 +119,6 @@ class Segmenter:
             )
         if self.params.scale < 1:
             raise PerceptionError("bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1")
-        self._rng = np.random.default_rng(0)
         self._neck_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.params.neck_radius + 1,) * 2)
         self._gap_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.gap + 1,) * 2)
         self._crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.crease_radius + 1,) * 2)
@@ -205,11 +213,12 @@ class Segmenter:
         rows, cols = np.nonzero(valid)
         if rows.size < 3:
             raise PerceptionError("no_plane", "frame.depth has fewer than 3 valid pixels: cannot fit a support plane")
-        pick = self._rng.choice(rows.size, size=min(p.ransac_samples, rows.size), replace=False)
+        rng = np.random.default_rng(0)  # the same frame always gives the same plane
+        pick = rng.choice(rows.size, size=min(p.ransac_samples, rows.size), replace=False)
         r, c = rows[pick], cols[pick]
         z = depth[r, c].astype(np.float64)
         pts = np.stack([ray_x[c] * z, ray_y[r] * z, z], axis=1)
-        triples = self._rng.integers(0, len(pts), size=(p.ransac_iterations, 3))
+        triples = rng.integers(0, len(pts), size=(p.ransac_iterations, 3))
         a, b, d = pts[triples[:, 0]], pts[triples[:, 1]], pts[triples[:, 2]]
         normals = np.cross(b - a, d - a)
         norms = np.linalg.norm(normals, axis=1)
