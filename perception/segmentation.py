@@ -95,6 +95,7 @@ class SegmentationParams:
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
     box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
     box_part_inside: float = 0.8  # fraction of a part's pixels inside the box (with margin) to count as in it
+    box_outside: float = 0.05  # share of an object's pixels beyond the box margin that disqualifies it
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
@@ -442,9 +443,16 @@ class Segmenter:
             ii, jj = np.nonzero(inside == label)
             for region in self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)), box_parts):
                 covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
+                total = np.count_nonzero(region.mask)
                 fit = _box_iou(region.bbox(), box)  # unclipped: an object reaching far out of the box does not fit it
                 region = region.clipped(*window)
-                if region is not None and fit > best_fit:
+                if region is None:
+                    continue
+                # A box holds all of its object's visible pixels: an object reaching out of it (beyond the
+                # margin) is something else, e.g. a long object lying on the boxed one.
+                if np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total:
+                    fit += 1.0
+                if fit > best_fit:
                     best_fit, best = fit, region
         if best is None:
             raise PerceptionError(
