@@ -9,8 +9,11 @@ from executive.behaviours.base import StageBehaviour, StageError
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
 
 
+OPEN_TOLERANCE = 0.002  # m short of the maximum opening that counts as already open
+
+
 class OpenGripper(StageBehaviour):
-    """Opens the gripper fully and waits until the fingers stop."""
+    """Opens the gripper fully and waits until the fingers stop (at once when it is already open)."""
 
     STAGE = "open_gripper"
     INPUT_PORTS: dict = {}
@@ -21,9 +24,14 @@ class OpenGripper(StageBehaviour):
         self._gripper = GripperRun(self.stack.robot)
 
     def initialise(self) -> None:
-        self._started = self._gripper.start("open")
+        state = self.stack.robot.gripper.status()
+        self._already_open = not state.moving and state.opening >= self.stack.robot.gripper.max_opening - OPEN_TOLERANCE
+        if not self._already_open:
+            self._started = self._gripper.start("open")
 
     def update(self) -> Status:
+        if self._already_open:
+            return Status.SUCCESS
         status, reason = self._started
         if status == Status.FAILURE:
             return self.fail(reason, f"the gripper refused to open: {reason}")
