@@ -14,7 +14,8 @@ Every instruction gets exactly one acknowledgement (accepted with an id, or
 rejected with a reason code); every accepted ``click`` / ``grasp`` gets
 exactly one result. Grasp instructions that arrive while a cycle runs are
 queued and run in arrival order, one cycle each. ``cancel`` pre-empts the
-running cycle (``cancel ID`` also removes a queued one); ``stop`` halts the
+running cycle (or, when none runs, withdraws the next queued one; ``cancel ID``
+names the instruction, running or queued); ``stop`` halts the
 arm at once, cancels the running cycle and every queued one; ``quit`` (or end
 of input) lets the running and queued cycles finish, then the executive exits.
 Blank lines are not instructions and get no acknowledgement.

@@ -6,8 +6,8 @@ Each loop iteration (one tick):
   3. with ``reproducible``, wait for the worker jobs the leaves started (so
      robot time does not depend on how fast this computer computes: a seed
      gives the same run every time); the leaves themselves never block;
-  4. let 1/tick_hz seconds of robot time pass (the simulation steps its physics;
-     a real robot's clock just runs, and ``pace`` sleeps to hold the tick rate).
+  4. let 1/tick_hz seconds of robot time pass (the simulation steps its physics,
+     sleeping to follow the wall clock when it was made with ``realtime``).
 
 The simulation without real-time pacing runs reproducible; with ``--realtime``
 robot time follows the wall clock and perception takes the robot time it
@@ -21,7 +21,6 @@ moving arm is stopped), so the arm stops before the next physics step; a
 from __future__ import annotations
 
 import queue
-import time
 from typing import Callable
 
 import py_trees
@@ -37,15 +36,13 @@ class Runner:
     """Drives one tree on one stack. Thread-safe entry points: ``submit``, ``end_of_input``, ``interrupt``."""
 
     def __init__(
-        self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = DEFAULT_TICK_HZ, pace: bool = False,
-        reproducible: bool = True,
+        self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = DEFAULT_TICK_HZ, reproducible: bool = True
     ):
         if tick_hz <= 0:
             raise ValueError(f"tick rate must be positive, got {tick_hz}")
         self.tree = tree
         self.stack = stack
         self.dt = 1.0 / tick_hz
-        self.pace = pace
         self.reproducible = reproducible
         self.inbox: queue.Queue = queue.Queue()
         self.closers: dict[str, Callable[[], None]] = {}  # client -> close its connection (TCP)
@@ -89,7 +86,6 @@ class Runner:
     def run(self) -> int:
         """Loop until ``quit`` / end of input with no cycle left (exit 0) or an interrupt (its code)."""
         self.setup()
-        next_tick = time.monotonic()
         while True:
             if self._interrupted is not None:
                 return self._shutdown(self._interrupted)
@@ -101,13 +97,6 @@ class Runner:
             if self.finished:
                 self.stack.robot.arm.stop()
                 return EXIT_OK
-            if self.pace:
-                next_tick += self.dt
-                delay = next_tick - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                else:
-                    next_tick = time.monotonic()
 
     def run_until(self, condition: Callable[[], bool], max_ticks: int) -> bool:
         """Step until ``condition()`` holds (True) or ``max_ticks`` pass (False); for tests and benchmarks."""
@@ -120,8 +109,7 @@ class Runner:
 
     def _shutdown(self, code: int) -> int:
         self.stack.robot.arm.stop()
-        self.tree.root.stop(py_trees.common.Status.INVALID)  # terminates the running stage: workers dropped, arm halted
-        self.stack.robot.arm.stop()
+        self.tree.root.stop(py_trees.common.Status.INVALID)  # terminates the running stage: workers dropped
         queue_ = self.stack.instructions
         withdrawn = ([queue_.current] if queue_.current is not None else []) + queue_.drop_pending()
         for instruction in withdrawn:
@@ -209,10 +197,12 @@ class Runner:
     def _cancel(self, target_id: int | None, client: str, line) -> None:
         queue_ = self.stack.instructions
         current = queue_.current
-        if target_id is None or (current is not None and current.id == target_id):
-            if current is None:
-                self._reject(client, "nothing_to_cancel", "no grasp cycle is running", line)
+        if target_id is None and current is None:
+            if not queue_.pending:
+                self._reject(client, "nothing_to_cancel", "no grasp cycle is running or queued", line)
                 return
+            target_id = queue_.pending[0].id  # the cycle about to start
+        if current is not None and target_id in (None, current.id):
             queue_.cancel_current("cancelled")
             self._ack(client, accepted=True, id=queue_.new_id(), op="cancel", cancels=current.id)
             return

@@ -253,12 +253,16 @@ def test_stop_halts_the_arm_and_withdraws_queued_instructions(make_harness):
     assert h.stack.instructions.idle
 
 
-def test_queued_instructions_run_in_order(make_harness):
+def test_queued_instructions_run_in_order_and_a_queued_one_can_be_cancelled(make_harness):
     h = make_harness(scene="cluttered", seed=1)
     h.send(h.click_on(0))
     h.send(h.click_on(1))
-    h.until(lambda: len(h.of("result")) == 2, max_ticks=12000)
+    h.send(h.click_on(2))
+    h.send("cancel 3")
+    h.until(lambda: len(h.of("result")) == 3, max_ticks=12000)
     acks = h.of("ack", accepted=True)
-    assert [a["queued"] for a in acks] == [0, 1]
-    assert [e["id"] for e in h.of("cycle")] == [1, 2]
-    assert [r["id"] for r in h.of("result")] == [1, 2]
+    assert [a["queued"] for a in acks[:3]] == [0, 1, 2]
+    assert acks[3]["op"] == "cancel" and acks[3]["cancels"] == 3
+    assert [e["id"] for e in h.of("cycle")] == [1, 2]  # 3 never started
+    assert [(r["id"], r["reason"]) for r in h.of("result")][0] == (3, "cancelled")
+    assert [r["id"] for r in h.of("result")][1:] == [1, 2]
