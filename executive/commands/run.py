@@ -27,7 +27,27 @@ def _positive(text: str) -> float:
     return value
 
 
+EPILOG = """instructions (one per line on stdin or a TCP connection; JSON forms like {"op": "click", "u": 312, "v": 240}):
+  click U V        grasp the object at pixel (U, V) of the camera image
+  grasp CATEGORY   grasp an object of that category (needs the detector)
+  cancel [ID]      pre-empt the running cycle (the arm stops within one tick), or withdraw a queued one
+  stop             halt the arm at once and withdraw the running and queued instructions
+  status           what runs, what is queued, the robot clock
+  subscribe        (TCP) receive every event, not only your own acks and results
+  quit             finish the running and queued cycles, then exit 0 (TCP: close this connection)
+Every instruction gets one ack (accepted with an id, or rejected with a reason); every accepted
+click/grasp gets one result. Grasp instructions that arrive mid-cycle are queued in order.
+Events are JSON lines: ack, cycle, stage (id, stage, status, duration_ms), result (success, reason,
+raw and corrected grasp in pixels and base frame, timings_ms).
+
+example:
+  printf 'grasp banana\\nquit\\n' | executive run trees/grasp_cycle.xml
+"""
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = EPILOG
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
     parser.add_argument("--backend", choices=("sim",), default="sim", help="robot backend (default: sim)")
     parser.add_argument("--scene", default=DEFAULT_SCENE,
