@@ -96,6 +96,7 @@ class SegmentationParams:
     box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
     box_part_inside: float = 0.8  # fraction of a part's pixels inside the box (with margin) to count as in it
     box_outside: float = 0.05  # share of an object's pixels beyond the box margin that disqualifies it
+    box_min_fit: float = 0.08  # box IoU below which an object inside the box is a speck, not the boxed object
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
@@ -450,7 +451,7 @@ class Segmenter:
                     continue
                 # A box holds all of its object's visible pixels: an object reaching out of it (beyond the
                 # margin) is something else, e.g. a long object lying on the boxed one.
-                if np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total:
+                if fit >= p.box_min_fit and np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total:
                     fit += 1.0
                 if fit > best_fit:
                     best_fit, best = fit, region
