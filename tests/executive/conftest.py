@@ -34,21 +34,22 @@ def grasp_net():
 
 
 class GroundTruthDetector:
-    """Test double used only when the shipped detector weights do not exist yet: boxes from the sim's segmentation."""
+    """Test double used only when the shipped detector weights do not exist yet: boxes of the objects
+    as the scene starts, from the sim's segmentation (read here, on the test's thread: the tree calls
+    ``detect`` from its worker thread, which must not touch pybullet)."""
 
     def __init__(self, sim):
-        self.sim = sim
-
-    def detect(self, frame):
         from perception.detector import Detection
 
-        detections = []
-        for obj in self.sim.objects:
-            pixels = self.sim.visible_pixels(obj)
+        self.detections = []
+        for obj in sim.objects:
+            pixels = sim.visible_pixels(obj)
             if len(pixels) and obj.category != "shape":
                 (u0, v0), (u1, v1) = pixels.min(axis=0), pixels.max(axis=0)
-                detections.append(Detection((float(u0), float(v0), float(u1 + 1), float(v1 + 1)), obj.category, 1.0))
-        return detections
+                self.detections.append(Detection((float(u0), float(v0), float(u1 + 1), float(v1 + 1)), obj.category, 1.0))
+
+    def detect(self, frame):
+        return list(self.detections)
 
 
 class Harness:
