@@ -266,3 +266,16 @@ def test_queued_instructions_run_in_order_and_a_queued_one_can_be_cancelled(make
     assert [e["id"] for e in h.of("cycle")] == [1, 2]  # 3 never started
     assert [(r["id"], r["reason"]) for r in h.of("result")][0] == (3, "cancelled")
     assert [r["id"] for r in h.of("result")][1:] == [1, 2]
+
+
+def test_ablation_tree_executes_the_raw_grasp(make_harness):
+    h = make_harness(tree="grasp_cycle_no_correction.xml")
+    h.send(h.click_on())
+    result = h.until_result(1)
+
+    assert result["success"], result
+    stages = finished_stages(h, 1)
+    assert "RawGrasp" in stages and "CorrectPose" not in stages
+    assert result["corrected_grasp"] is None
+    candidates = h.snapshots["SelectTarget"]["/Attempt/candidates"]
+    assert h.snapshots["RawGrasp"]["/Attempt/grasp"] == candidates[0]
