@@ -11,9 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hardware.types import GripperStatus, MotionState
-from hardware.sim import CATEGORIES
-from hardware.types import RGBDFrame
+from hardware.types import GripperStatus, MotionState, RGBDFrame
 from motion.errors import PlanningError
 from motion.planning import PickPlacePlan
 from perception.types import Grasp2D, GraspMaps, GraspPose, TargetMask
