@@ -263,18 +263,14 @@ class Segmenter:
         return next((b for b in blobs if b.contains(seed)), blobs[0])
 
     def _nearest_foreground(self, scene: "_Scene", i: int, j: int) -> tuple[int, int] | None:
-        """The foreground pixel nearest to (i, j) within the click radius, preferring larger parts
-        (a click on a speck at an object's edge means the object)."""
+        """The object pixel nearest to (i, j) within the click radius (a click just beside an object means it)."""
         r = self.params.click_radius
         i0, j0 = max(0, i - r), max(0, j - r)
-        window = scene.parts.labels[i0 : i + r + 1, j0 : j + r + 1] > 0
-        ii, jj = np.nonzero(window)
+        ii, jj = np.nonzero(scene.parts.labels[i0 : i + r + 1, j0 : j + r + 1] > 0)
         if ii.size == 0:
             return None
-        ii, jj = ii + i0, jj + j0
-        speck = scene.parts.area[scene.parts.labels[ii, jj]] < 3
-        k = int(np.argmin(np.hypot(ii - i, jj - j) + speck * 2 * r))
-        return int(ii[k]), int(jj[k])
+        k = int(np.argmin(np.hypot(ii + i0 - i, jj + j0 - j)))
+        return int(ii[k] + i0), int(jj[k] + j0)
 
     def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None) -> list["_Region"]:
         """The object that part ``label`` belongs to: its parts merged, pieces split off by things
