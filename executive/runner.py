@@ -76,7 +76,9 @@ class Runner:
         self.tree.tick()
         self.ticks += 1
         if self.reproducible:
-            self.stack.wait_for_work()
+            while not self.stack.wait_for_work(timeout=0.1):
+                if self._interrupted is not None:
+                    return  # Ctrl-C / SIGTERM must not wait for a long (or stuck) job
         self.stack.robot.advance(self.dt)
 
     @property

@@ -79,9 +79,10 @@ class Stack:
         future.add_done_callback(self._pending.discard)
         return future
 
-    def wait_for_work(self) -> None:
-        """Block until every submitted job is done (the runner's reproducible simulated-time mode)."""
-        wait(list(self._pending))
+    def wait_for_work(self, timeout: float | None = None) -> bool:
+        """Wait until every submitted job is done (the runner's reproducible mode); False if ``timeout`` passed first."""
+        _, not_done = wait(list(self._pending), timeout=timeout)
+        return not not_done
 
     def close(self) -> None:
         """Stop the worker and release the robot."""
