@@ -111,9 +111,15 @@ def image_rects(image: LabelledImage, objects=None) -> np.ndarray:
 
 
 def training_sample(image: LabelledImage, rng: np.random.Generator, augment: bool = True,
-                    size: int = NET_INPUT_SIZE) -> tuple[np.ndarray, np.ndarray]:
+                    size: int = NET_INPUT_SIZE, window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """One (input 4xSxS, targets 4xSxS) pair: a crop around a random labelled object (or the image centre),
-    randomly rotated and mirrored when ``augment``, normalised as :func:`perception.preprocess.preprocess` does."""
+    randomly rotated and mirrored when ``augment``, normalised as :func:`perception.preprocess.preprocess` does.
+
+    ``window``: return only a ``window`` x ``window`` part of the normalised
+    crop (around a random label most of the time). The network is fully
+    convolutional, so it trains on the same pixels and statistics as it sees
+    at 224 px, at a fraction of the cost.
+    """
     h, w = image.depth.shape
     labelled = [o for o in image.objects if o.grasps]
     if labelled and rng.random() > 0.25:
@@ -135,11 +141,21 @@ def training_sample(image: LabelledImage, rng: np.random.Generator, augment: boo
     o = (patch - size) // 2
     stack = stack[:, o:o + size, o:o + size]
     rects[:, :2] -= o
-    inside = (rects[:, 0] >= 0) & (rects[:, 0] <= size - 1) & (rects[:, 1] >= 0) & (rects[:, 1] <= size - 1)
     x = np.empty((INPUT_CHANNELS, size, size), np.float32)
     x[0] = normalise_depth(stack[0])
     x[1:] = normalise_rgb(np.clip(stack[1:], 0, 255).transpose(1, 2, 0))
-    return x, draw_targets(rects[inside], size)
+    targets = draw_targets(rects, size)
+    if window is None or window >= size:
+        return x, targets
+    on_labels = np.argwhere(targets[0] > 0.5)
+    if len(on_labels) and rng.random() > 0.2:
+        v, u = on_labels[int(rng.integers(len(on_labels)))] + rng.integers(-window // 5, window // 5 + 1, 2)
+    else:
+        v, u = rng.integers(0, size, 2)
+    v0 = int(np.clip(v - window // 2, 0, size - window))
+    u0 = int(np.clip(u - window // 2, 0, size - window))
+    return (np.ascontiguousarray(x[:, v0:v0 + window, u0:u0 + window]),
+            np.ascontiguousarray(targets[:, v0:v0 + window, u0:u0 + window]))
 
 
 def grasp_loss(outputs, targets: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
@@ -165,15 +181,31 @@ def _inside_fraction(mask: np.ndarray, crop: CropTransform) -> float:
     return float(mask[rows, cols].sum()) / total if total else 0.0
 
 
-def evaluate(network: GraspNetwork, images, held_out_only: bool = False,
-             correction: CorrectionParams = CorrectionParams(), min_inside: float = 0.95) -> dict:
+def executive_correction(frame, grasp, mask: np.ndarray, base: CorrectionParams = CorrectionParams(),
+                         max_opening: float = 0.12) -> CorrectionParams:
+    """Algorithm 1's parameters as the executive's CorrectPose stage sets them: the width bound is the
+    gripper's opening in pixels at the object, the margin is the default (given for 640 px wide images)."""
+    from dataclasses import replace
+
+    from perception.lift import pixels_for_distance
+
+    try:
+        max_width_px = pixels_for_distance(frame, grasp.center, max_opening, mask)
+    except PerceptionError:
+        max_width_px = base.max_width_px
+    return replace(base, max_width_px=max_width_px, margin_px=base.margin_px * frame.width / 640)
+
+
+def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_inside: float = 0.95) -> dict:
     """Rectangle-metric accuracy of the best in-mask grasp per object, raw and after Algorithm 1.
 
     For every labelled object (only held-out ones when ``held_out_only``) whose
     ground-truth mask lies at least ``min_inside`` inside the network's default
-    crop: the grasp is argmax(Q * M) (perception.selection) and it is correct
-    when it matches one of that object's label rectangles (perception.metric).
-    images: LabelledImage items or paths of their ``*_RGB.png`` files.
+    crop (the one the executive's Perceive stage uses): the grasp is
+    argmax(Q * M) (perception.selection), corrected with the executive's
+    parameters, and it is correct when it matches one of that object's label
+    rectangles (perception.metric). images: LabelledImage items or paths of
+    their ``*_RGB.png`` files.
     """
     totals = {"images": 0, "objects": 0, "raw": 0, "corrected": 0, "skipped_outside_crop": 0}
     per_category: dict[str, list[int]] = {}
@@ -196,7 +228,8 @@ def evaluate(network: GraspNetwork, images, held_out_only: bool = False,
             try:
                 raw = select_grasps(maps, mask, k=1)[0]
                 raw_ok = grasp_matches(raw, truth)
-                corrected_ok = grasp_matches(correct_grasp(raw, mask, correction).grasp, truth)
+                corrected = correct_grasp(raw, mask, executive_correction(frame, raw, mask)).grasp
+                corrected_ok = grasp_matches(corrected, truth)
             except PerceptionError:
                 raw_ok = corrected_ok = False
             totals["objects"] += 1
@@ -226,14 +259,15 @@ class TrainConfig:
     """The training schedule (sized for a 2-core CPU: channel size 8, about a thousand 224 px images)."""
 
     epochs: int = 12
-    batch_size: int = 8
+    batch_size: int = 4  # small batches: more steps in the few epochs a shared CPU allows
     learning_rate: float = 1e-3
     final_lr_fraction: float = 0.1  # cosine decay to this share of the learning rate
     channel_size: int = 8
     dropout: float = 0.1
     seed: int = 0
     augment: bool = True
-    num_threads: int = 2
+    window: int | None = 128  # train on this part of each 224 px input (see training_sample); None = all of it
+    num_threads: int = 1  # on a shared 2-core machine one thread trains faster than two
     max_val_images: int | None = None
 
 
@@ -324,7 +358,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         losses: list[float] = []
         t0 = time.monotonic()
         for b in range(0, len(order), config.batch_size):
-            batch = [training_sample(read_labelled_image(train_files[i]), rng, config.augment)
+            batch = [training_sample(read_labelled_image(train_files[i]), rng, config.augment, window=config.window)
                      for i in order[b:b + config.batch_size]]
             x = torch.from_numpy(np.stack([s[0] for s in batch]))
             y = torch.from_numpy(np.stack([s[1] for s in batch]))

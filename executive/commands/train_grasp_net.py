@@ -49,9 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="check N sampled labels by simulated pick trials (recorded in the manifest)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the data and of training (default 0)")
     parser.add_argument("--channel-size", type=int, default=8, help="GR-ConvNet channel size (default 8)")
-    parser.add_argument("--batch-size", type=int, default=8)
+    parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest on a shared 2-core machine)")
     parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
     parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
                         help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")
