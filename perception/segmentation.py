@@ -85,6 +85,7 @@ class SegmentationParams:
     rise_continuity: float = 0.6  # boundary fraction without a step that lets a higher part join (a neck, a head)
     merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
+    wall_fraction: float = 0.5  # share of steep pixels that makes a large part a wall
     occluder_height: float = 0.008  # m above the object: something standing on it; also the height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2  # searches for pieces beyond occluders (each may reveal more occluders)
@@ -206,7 +207,7 @@ class Segmenter:
         link_x[r0:r1, c0 : c1 - 1] = lx
         link_y = np.zeros((rows - 1, cols), bool)
         link_y[r0 : r1 - 1, c0:c1] = ly
-        parts = _Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step)
+        parts = _Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step, _steep(hc, p.wall_slope))
         return _Scene(depth, valid, h, foreground, link_x, link_y, parts, T_plane_camera, ray_x, ray_y, s)
 
     def _fit_plane(self, depth, valid, ray_x, ray_y) -> np.ndarray:
@@ -388,10 +389,12 @@ class Segmenter:
             for b, (_, rise, continuity) in parts.neighbours(a).items():
                 if growth.member[b] or continuity <= 0.25 or not self._joins(parts, growth, b):
                     continue
-                if parts.mean_h[b] > growth.ref + p.merge_rise and continuity < p.rise_continuity:
-                    continue  # well above the object behind a depth step: something standing on it
-                if parts.area[b] < p.merge_flat_area and rise > p.edge_height:
-                    continue  # climbing a wall: the side of something standing on the object
+                if parts.mean_h[b] > growth.ref + p.merge_rise and (
+                    continuity < p.rise_continuity or parts.steep[a] > p.wall_fraction
+                ):
+                    continue  # well above the object behind a depth step or up a wall: something standing on it
+                if rise > p.edge_height and (parts.area[b] < p.merge_flat_area or parts.steep[b] > p.wall_fraction):
+                    continue  # climbing a wall (or a speck): the side of something standing on the object
                 growth.add(b)
                 frontier.append(b)
 
@@ -628,7 +631,7 @@ class _Parts:
     pixel count, colour sum, mean height, and the boundaries between them."""
 
     def __init__(self, labels: np.ndarray, crop_labels: np.ndarray, origin: tuple[int, int], count: int,
-                 h: np.ndarray, rgb: np.ndarray, step: float):
+                 h: np.ndarray, rgb: np.ndarray, step: float, steep: np.ndarray):
         """``labels`` over the working image; ``crop_labels``, ``h``, ``rgb`` over the window holding all
         parts, whose top-left working pixel is ``origin`` (row, column)."""
         self.labels, self.count = labels, count
@@ -644,6 +647,8 @@ class _Parts:
         totals = self.rgb_sum.sum(axis=1)
         self.chroma = self.rgb_sum / np.maximum(totals, 1e-9)[:, None]
         self.brightness = totals / np.maximum(self.area, 1)
+        # Share of each part's pixels on steep surfaces: walls seen from above.
+        self.steep = np.bincount(flat, steep.ravel()[where], minlength=count) / np.maximum(self.area, 1)
         # Boundary pixel pairs between two different parts, ordered (low label, high label).
         pairs = []
         for a, b, ha, hb in ((labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]), (labels[:-1], labels[1:], h[:-1], h[1:])):
