@@ -159,7 +159,7 @@ def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack
         correction_params=CorrectionParams(),
         home=np.asarray(load_description().home, dtype=float),
         image_dir=options.image_dir,
-        categories=tuple(CATEGORIES),
+        categories=tuple(getattr(detector, "classes", None) or CATEGORIES),  # what this detector can find
         sim=sim,
         image_size=tuple(options.camera_size),
         detector_error=detector_error,
