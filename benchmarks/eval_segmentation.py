@@ -59,6 +59,7 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
     for scene in scenes:
         ious = {k: [] for k in PROMPTS}
         times = {k: [] for k in PROMPTS}
+        cpu_times = {k: [] for k in PROMPTS}
         failures = {k: 0 for k in PROMPTS}
         skipped = 0
         for seed in seeds:
@@ -78,11 +79,12 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
                 for kind, prompt in prompts_for(ids, obj_id, rng).items():
                     mask = None
                     for _ in range(repeats):
-                        t = time.perf_counter()
+                        t, c = time.perf_counter(), time.thread_time()
                         try:
                             mask = segmenter.segment(frame, prompt).mask
                         except PerceptionError:
                             mask = None
+                        cpu_times[kind].append(time.thread_time() - c)
                         times[kind].append(time.perf_counter() - t)
                     if mask is None:
                         failures[kind] += 1
@@ -91,11 +93,13 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
                     ious[kind].append(np.count_nonzero(mask & truth) / np.count_nonzero(mask | truth))
         for kind in PROMPTS:
             t_ms = np.array(times[kind]) * 1e3
+            cpu_ms = np.array(cpu_times[kind]) * 1e3
             results[f"{scene}/{kind}"] = {
                 "mean_iou": float(np.mean(ious[kind])) if ious[kind] else float("nan"),
                 "min_iou": float(np.min(ious[kind])) if ious[kind] else float("nan"),
                 "median_ms": float(np.median(t_ms)) if t_ms.size else float("nan"),
                 "p90_ms": float(np.percentile(t_ms, 90)) if t_ms.size else float("nan"),
+                "cpu_median_ms": float(np.median(cpu_ms)) if cpu_ms.size else float("nan"),
                 "prompts": len(ious[kind]),
                 "failures": failures[kind],
                 "scenes": len(seeds) - skipped,
@@ -117,12 +121,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per prompt")
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
+    # One OpenCV thread: the thread CPU time then covers all the work, and a shared machine's load
+    # (which inflates wall-clock times) shows as the gap between the two.
+    cv2.setNumThreads(1)
     results = evaluate(parse_seeds(args.seeds), args.scenes, repeats=args.repeats)
-    print(f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'prompts':>8} {'failed':>7} {'scenes':>7}")
+    header = f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'cpu ms':>7}"
+    print(header + f" {'prompts':>8} {'failed':>7} {'scenes':>7}")
     for key, r in results.items():
         scene, kind = key.split("/")
         print(
             f"{scene:<10} {kind:<6} {r['mean_iou']:>8.3f} {r['min_iou']:>8.3f} {r['median_ms']:>10.2f} {r['p90_ms']:>8.2f}"
+            f" {r['cpu_median_ms']:>7.2f}"
             f" {r['prompts']:>8d} {r['failures']:>7d} {r['scenes']:>7d}"
         )
     if args.json:
