@@ -1,0 +1,290 @@
+"""The Jaco2 arm through the kinova-ros driver: joint angles in, ``follow_joint_trajectory`` goals out.
+
+Measured joint positions come from ``/<prefix>_driver/out/joint_angles``
+(degrees, published by the driver at 10 Hz). Trajectories go to the
+``/<prefix>/follow_joint_trajectory`` action server of kinova-ros
+(``joint_trajectory_action_server``), which streams each point's velocity to
+the arm at 100 Hz: every point therefore carries velocities (rad/s), computed
+from the positions when the trajectory has none.
+
+Every trajectory is checked before anything is sent (names, shape, finite
+values, time stamps, the URDF's position limits, the jaco2.toml joint speed
+limits, start at the measured position); a refused one raises HardwareError
+and nothing moves. Afterwards ``status()`` turns the action's state into a
+MotionStatus; its ``reason`` starts with a code the tree can act on:
+``goal_rejected``, ``driver_error`` (aborted), ``timeout`` (no answer, no
+joint angles, or the motion overran), ``connection_lost``. A trajectory whose
+connection dropped is never sent again: on reconnect the adapter only cancels
+it, in case the driver is still moving it.
+"""
+from __future__ import annotations
+
+import threading
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from hardware.errors import HardwareError
+from hardware.kinova.actionlib import ABORTED, ACTIVE, PENDING, REJECTED, SUCCEEDED, ActionClient, GoalHandle
+from hardware.kinova.bridge import Bridge
+from hardware.kinova.driver import DriverNode
+from hardware.kinova.units import radians_from_degrees, ros_duration
+from hardware.robot_description import RobotDescription, load_description
+from hardware.types import JointLimits, JointTrajectory, MotionState, MotionStatus
+
+START_TOLERANCE = 0.10  # rad; a trajectory must start this close to the measured position
+VELOCITY_TOLERANCE = 1.02  # samples may imply 2 % above the joint speed limit (rounding in the planner's chords)
+LIMIT_EPS = 1e-9
+STATE_MAX_AGE_S = 1.0  # the driver publishes joint angles at 10 Hz; a second of silence means it is gone
+ACCEPT_TIMEOUT_S = 3.0  # the action server accepts within milliseconds; it also reports status every 0.2 s
+OVERRUN_FACTOR, OVERRUN_MARGIN_S = 2.0, 4.0  # kinova-ros aborts at 2 x duration + 3 s; give up just after it
+
+
+def urdf_joint_limits(description: RobotDescription) -> JointLimits:
+    """Position limits of the arm joints from the URDF (continuous joints: the URDF's +-2 pi), speeds from jaco2.toml."""
+    root = ET.fromstring(description.urdf_text())
+    joints = {j.get("name"): j for j in root.findall("joint")}
+    lower, upper = [], []
+    for name in description.arm_joints:
+        limit = joints[name].find("limit") if name in joints else None
+        if limit is None or limit.get("lower") is None or limit.get("upper") is None:
+            raise HardwareError("bad_urdf", f"{description.urdf_path}: joint {name} has no <limit lower upper>")
+        lower.append(float(limit.get("lower")))
+        upper.append(float(limit.get("upper")))
+    return JointLimits(lower=np.array(lower), upper=np.array(upper), velocity=np.array(description.max_velocity, dtype=float))
+
+
+class KinovaArm:
+    """Implements hardware.interfaces.Arm over rosbridge."""
+
+    def __init__(self, bridge: Bridge, driver: DriverNode, description: RobotDescription | None = None):
+        description = description or load_description()
+        self.joint_names = tuple(description.arm_joints)
+        self.limits = urdf_joint_limits(description)
+        self._bridge = bridge
+        self._driver = driver
+        self._angles_topic = driver.topic("out/joint_angles")
+        self._lock = threading.RLock()
+        self._measured: np.ndarray | None = None
+        self._measured_at = 0.0
+        self._trajectory: JointTrajectory | None = None
+        self._goal_message: dict | None = None  # built, waiting for in/start before it is sent
+        self._goal: GoalHandle | None = None
+        self._orphan: GoalHandle | None = None  # active when the connection dropped: cancel it on return
+        self._started_at = 0.0
+        self._accepted_at: float | None = None
+        self._state = MotionState.IDLE
+        self._reason = ""
+        self._elapsed = 0.0
+        self._max_error = 0.0
+        self._action = ActionClient(bridge, f"/{driver.prefix}/follow_joint_trajectory",
+                                    "control_msgs/FollowJointTrajectoryAction")
+        bridge.subscribe(self._angles_topic, "kinova_msgs/JointAngles", self._joint_angles)
+        bridge.on_lost(self._connection_lost)
+        bridge.on_back(self._connection_back)
+
+    # -- measurements -------------------------------------------------------------------------------
+    def _joint_angles(self, msg: dict) -> None:
+        try:
+            degrees = [float(msg[f"joint{i + 1}"]) for i in range(len(self.joint_names))]
+        except (KeyError, TypeError, ValueError):
+            return  # a malformed message is not a measurement; the staleness check reports silence
+        with self._lock:
+            self._measured = radians_from_degrees(degrees)
+            self._measured_at = time.monotonic()
+
+    @property
+    def has_measurement(self) -> bool:
+        return self._measured is not None
+
+    @property
+    def action_server_seen(self) -> bool:
+        return self._action.last_status is not None
+
+    def joint_positions(self) -> np.ndarray:
+        """The latest measured joint angles (rad).
+
+        After a connection loss this is the last measurement; ``execute`` refuses
+        stale measurements, so nothing planned from it can move the arm.
+        """
+        with self._lock:
+            if self._measured is None:
+                raise HardwareError("timeout", f"no joint angles received on {self._angles_topic}: is the kinova driver running?")
+            return self._measured.copy()
+
+    def _fresh_measurement(self) -> np.ndarray:
+        with self._lock:
+            age = time.monotonic() - self._measured_at
+            if self._measured is None or age > STATE_MAX_AGE_S:
+                raise HardwareError("timeout", f"trajectory refused: no joint angles on {self._angles_topic} for {age:.1f} s "
+                                               f"(the driver publishes at 10 Hz): is the driver running?")
+            return self._measured.copy()
+
+    # -- validation ---------------------------------------------------------------------------------
+    def _refuse(self, reason: str, message: str):
+        raise HardwareError(reason, f"trajectory refused: {message}")
+
+    def validated(self, trajectory: JointTrajectory, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(times, positions, velocities) of a trajectory that passed every check; HardwareError otherwise."""
+        dof = len(self.joint_names)
+        names = tuple(trajectory.joint_names)
+        if names != self.joint_names:
+            self._refuse("bad_trajectory", f"joint names {list(names)} do not match the arm's {list(self.joint_names)} (same order)")
+        times = np.asarray(trajectory.times, dtype=float)
+        positions = np.asarray(trajectory.positions, dtype=float)
+        if times.ndim != 1 or len(times) < 2:
+            self._refuse("bad_trajectory", "times must be a 1-D array of at least two samples (s)")
+        if positions.shape != (len(times), dof):
+            self._refuse("bad_trajectory", f"positions have shape {positions.shape}, expected ({len(times)}, {dof}) (one row per time)")
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
+            self._refuse("bad_trajectory", "times or positions contain NaN or infinity")
+        if abs(times[0]) > LIMIT_EPS or np.any(np.diff(times) <= 0.0):
+            self._refuse("bad_trajectory", "times must start at 0 and increase strictly")
+        if trajectory.velocities is not None:
+            velocities = np.asarray(trajectory.velocities, dtype=float)
+            if velocities.shape != positions.shape or not np.all(np.isfinite(velocities)):
+                self._refuse("bad_trajectory", f"velocities must be finite with shape {positions.shape}")
+        else:
+            velocities = np.gradient(positions, times, axis=0)
+        lower, upper = self.limits.lower, self.limits.upper
+        outside = (positions < lower - LIMIT_EPS) | (positions > upper + LIMIT_EPS)
+        if np.any(outside):
+            i, j = np.argwhere(outside)[0]
+            self._refuse("joint_limits", f"{self.joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
+                                         f"is outside its limits [{lower[j]:.4f}, {upper[j]:.4f}] rad")
+        chords = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
+        speed = np.maximum(np.vstack([chords, np.zeros((1, dof))]), np.abs(velocities))
+        too_fast = speed > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
+        if np.any(too_fast):
+            i, j = np.argwhere(too_fast)[0]
+            self._refuse("velocity_limits", f"{self.joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
+                                            f"its limit is {self.limits.velocity[j]:.3f} rad/s")
+        offset = np.abs(positions[0] - measured)
+        if np.any(offset > START_TOLERANCE):
+            j = int(np.argmax(offset))
+            self._refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
+                                           f"(tolerance {START_TOLERANCE} rad): plan from arm.joint_positions()")
+        return times, positions, velocities
+
+    def _goal_for(self, times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> dict:
+        points = [{"positions": p.tolist(), "velocities": v.tolist(), "accelerations": [], "effort": [],
+                   "time_from_start": ros_duration(float(t))} for t, p, v in zip(times, positions, velocities)]
+        return {"trajectory": {"header": {"stamp": {"secs": 0, "nsecs": 0}, "frame_id": ""},
+                               "joint_names": list(self.joint_names), "points": points},
+                "path_tolerance": [], "goal_tolerance": [], "goal_time_tolerance": {"secs": 0, "nsecs": 0}}
+
+    # -- commands -----------------------------------------------------------------------------------
+    def execute(self, trajectory: JointTrajectory) -> None:
+        if not self._bridge.connected:
+            raise HardwareError("connection_lost", f"trajectory refused: rosbridge at {self._bridge.url} is not connected")
+        times, positions, velocities = self.validated(trajectory, self._fresh_measurement())
+        goal = self._goal_for(times, positions, velocities)
+        with self._lock:
+            self._trajectory = JointTrajectory(self.joint_names, times, positions, velocities)
+            self._goal_message, self._goal = goal, None
+            self._started_at, self._accepted_at = time.monotonic(), None
+            self._elapsed, self._max_error = 0.0, 0.0
+            self._state, self._reason = MotionState.MOVING, ""
+            self._advance()
+
+    def _fault(self, reason: str) -> None:
+        self._state, self._reason = MotionState.FAULT, reason
+        self._goal_message = None
+
+    def _cancel_quietly(self, goal: GoalHandle | None) -> None:
+        if goal is not None and not goal.done:
+            try:
+                self._action.cancel(goal)
+            except HardwareError:
+                pass  # disconnected: the goal is remembered as an orphan and cancelled on reconnect
+
+    def _advance(self) -> None:
+        """Move the current command along (send after in/start, follow the goal's state); caller holds the lock."""
+        if self._state != MotionState.MOVING:
+            return
+        now = time.monotonic()
+        if self._goal_message is not None:
+            try:
+                ready, problem = self._driver.ready()
+                if ready:
+                    self._goal = self._action.send_goal(self._goal_message)
+                    self._goal_message = None
+            except HardwareError as exc:
+                self._fault(f"{exc.reason}: {exc}")
+                return
+            if problem:
+                self._fault(problem)
+                return
+            if self._goal is None:
+                return
+        goal, duration = self._goal, self._trajectory.duration
+        if goal.state == SUCCEEDED:
+            # Succeeded once a measurement newer than the result came: a plan from joint_positions() then starts right.
+            if self._measured_at > goal.ended_at:
+                self._state, self._elapsed = MotionState.SUCCEEDED, duration
+            elif now - goal.ended_at > STATE_MAX_AGE_S:
+                self._fault(f"timeout: no joint angles on {self._angles_topic} after the trajectory ended")
+            return
+        if goal.state == REJECTED:
+            self._fault(f"goal_rejected: the driver rejected the trajectory ({goal.text or 'no reason given'})")
+            return
+        if goal.state == ABORTED:
+            self._fault(f"driver_error: the driver aborted the trajectory ({goal.text or 'no reason given'})")
+            return
+        if goal.done:  # preempted, recalled or lost without our asking
+            self._fault(f"driver_error: the trajectory ended as {goal.state_name} ({goal.text or 'no reason given'})")
+            return
+        if goal.state in (None, PENDING):
+            if now - goal.sent_at > ACCEPT_TIMEOUT_S:
+                self._cancel_quietly(goal)
+                self._fault(f"timeout: the driver did not accept the trajectory within {ACCEPT_TIMEOUT_S:g} s "
+                            f"(is joint_trajectory_action_server running?)")
+            return
+        if goal.state == ACTIVE and self._accepted_at is None:
+            self._accepted_at = now
+        self._elapsed = now - (self._accepted_at if self._accepted_at is not None else goal.sent_at)
+        if now - self._measured_at > STATE_MAX_AGE_S:
+            self._cancel_quietly(goal)
+            self._fault(f"timeout: no joint angles on {self._angles_topic} for {now - self._measured_at:.1f} s during the trajectory")
+            return
+        error = float(np.max(np.abs(self._trajectory.sample(min(self._elapsed, duration)) - self._measured)))
+        self._max_error = max(self._max_error, error)
+        if self._elapsed > OVERRUN_FACTOR * duration + OVERRUN_MARGIN_S:
+            self._cancel_quietly(goal)
+            self._fault(f"timeout: the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
+
+    def status(self) -> MotionStatus:
+        with self._lock:
+            self._advance()
+            return MotionStatus(self._state, self._elapsed, self._max_error, self._reason)
+
+    def stop(self) -> None:
+        """Cancel the trajectory and call the driver's ``in/stop``; never raises (nothing can be sent while disconnected)."""
+        with self._lock:
+            if self._state == MotionState.MOVING:
+                self._state, self._reason = MotionState.STOPPED, "stopped"
+            self._goal_message = None
+            self._cancel_quietly(self._goal)
+        self._driver.stop()
+
+    # -- connection events (roslibpy's thread) ------------------------------------------------------
+    def _connection_lost(self) -> None:
+        with self._lock:
+            self._driver.connection_lost()
+            if self._state == MotionState.MOVING:
+                if self._goal is not None and not self._goal.done:
+                    self._orphan = self._goal
+                self._fault(f"connection_lost: rosbridge at {self._bridge.url} dropped during the trajectory "
+                            f"(it is not resent; the adapter cancels it on reconnect)")
+
+    def _connection_back(self) -> None:
+        with self._lock:
+            orphan, self._orphan = self._orphan, None
+        self._cancel_quietly(orphan)
+
+    def release(self) -> None:
+        """On shutdown: cancel a trajectory still running (best effort)."""
+        with self._lock:
+            if self._state == MotionState.MOVING:
+                self._cancel_quietly(self._goal)

@@ -1,0 +1,134 @@
+"""An RGB-D camera through the standard ROS image topics, placed by the hand-eye calibration.
+
+Three topics of any ROS RGB-D driver: colour ``sensor_msgs/Image`` (rgb8,
+bgr8, rgba8 or bgra8), depth ``sensor_msgs/Image`` registered to the colour
+image (16UC1 millimetres or 32FC1 metres; 0 or NaN = no reading) and the
+colour ``sensor_msgs/CameraInfo`` (its K). The defaults are realsense2_camera's
+with ``align_depth:=true``. rosbridge sends image data base64 encoded; the
+images are throttled at the bridge (``throttle_ms``) because a 640x480 pair is
+about 2 MB of JSON.
+
+``capture()`` pairs the latest colour and depth images whose header stamps are
+within ``max_skew_s`` and that arrived less than ``max_age_s`` ago, and returns
+None otherwise. Its stamp is the local arrival time (the Robot's clock); its
+``T_base_camera`` comes from the calibration file, not from ROS tf.
+"""
+from __future__ import annotations
+
+import base64
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hardware.errors import HardwareError
+from hardware.kinova.bridge import Bridge
+from hardware.kinova.units import seconds_from_ros
+from hardware.types import RGBDFrame
+
+COLOUR_ENCODINGS = {"rgb8": (3, False), "rgba8": (4, False), "bgr8": (3, True), "bgra8": (4, True)}  # channels, BGR order
+DEPTH_ENCODINGS = {"16UC1": (np.uint16, 0.001), "mono16": (np.uint16, 0.001), "32FC1": (np.float32, 1.0)}
+
+
+@dataclass(frozen=True)
+class CameraTopics:
+    colour: str = "/camera/color/image_raw"
+    depth: str = "/camera/aligned_depth_to_color/image_raw"
+    info: str = "/camera/color/camera_info"
+
+
+def _image_bytes(msg: dict, topic: str) -> bytes:
+    data = msg.get("data", "")
+    if isinstance(data, str):
+        return base64.b64decode(data)
+    return bytes(bytearray(data))  # a bridge configured to send arrays of numbers
+
+
+def _rows(msg: dict, topic: str, bytes_per_pixel: int) -> np.ndarray:
+    """The image bytes as (height, width * bytes_per_pixel), row padding (``step``) removed."""
+    height, width, step = int(msg["height"]), int(msg["width"]), int(msg["step"])
+    raw = np.frombuffer(_image_bytes(msg, topic), dtype=np.uint8)
+    if step < width * bytes_per_pixel or raw.size < height * step:
+        raise HardwareError("bad_image", f"{topic}: {raw.size} bytes do not hold a {width}x{height} image with step {step}")
+    return raw[: height * step].reshape(height, step)[:, : width * bytes_per_pixel]
+
+
+def decode_colour(msg: dict, topic: str) -> np.ndarray:
+    """HxWx3 uint8 RGB of a colour sensor_msgs/Image."""
+    encoding = msg.get("encoding", "")
+    if encoding not in COLOUR_ENCODINGS:
+        raise HardwareError("bad_image", f"{topic}: colour encoding {encoding!r} is not one of {', '.join(COLOUR_ENCODINGS)}")
+    channels, bgr = COLOUR_ENCODINGS[encoding]
+    pixels = _rows(msg, topic, channels).reshape(int(msg["height"]), int(msg["width"]), channels)[:, :, :3]
+    return np.ascontiguousarray(pixels[:, :, ::-1] if bgr else pixels)
+
+
+def decode_depth(msg: dict, topic: str) -> np.ndarray:
+    """HxW float32 metres of a depth sensor_msgs/Image."""
+    encoding = msg.get("encoding", "")
+    if encoding not in DEPTH_ENCODINGS:
+        raise HardwareError("bad_image", f"{topic}: depth encoding {encoding!r} is not one of {', '.join(DEPTH_ENCODINGS)}")
+    dtype, scale = DEPTH_ENCODINGS[encoding]
+    dtype = np.dtype(dtype).newbyteorder(">" if msg.get("is_bigendian") else "<")
+    rows = _rows(msg, topic, dtype.itemsize)
+    values = np.ascontiguousarray(rows).view(dtype).reshape(int(msg["height"]), int(msg["width"]))
+    return (values.astype(np.float32) * np.float32(scale)).astype(np.float32)
+
+
+class RosCamera:
+    """Implements hardware.interfaces.Camera over rosbridge."""
+
+    def __init__(self, bridge: Bridge, T_base_camera: np.ndarray, topics: CameraTopics = CameraTopics(),
+                 throttle_ms: int = 200, max_age_s: float = 1.0, max_skew_s: float = 0.1):
+        self.T_base_camera = np.asarray(T_base_camera, dtype=float).copy()
+        self.topics = topics
+        self.max_age_s = max_age_s
+        self.max_skew_s = max_skew_s
+        self._lock = threading.Lock()
+        self._colour: tuple[dict, float] | None = None  # (message, arrival time)
+        self._depth: tuple[dict, float] | None = None
+        self.K: np.ndarray | None = None
+        self.image_size: tuple[int, int] | None = None  # (width, height) from the camera info
+        bridge.subscribe(topics.colour, "sensor_msgs/Image", self._on_colour, throttle_ms=throttle_ms)
+        bridge.subscribe(topics.depth, "sensor_msgs/Image", self._on_depth, throttle_ms=throttle_ms)
+        bridge.subscribe(topics.info, "sensor_msgs/CameraInfo", self._on_info, throttle_ms=1000)
+
+    def _on_colour(self, msg: dict) -> None:
+        with self._lock:
+            self._colour = (msg, time.monotonic())
+
+    def _on_depth(self, msg: dict) -> None:
+        with self._lock:
+            self._depth = (msg, time.monotonic())
+
+    def _on_info(self, msg: dict) -> None:
+        K = msg.get("K", msg.get("k"))  # ROS 1 / ROS 2 field names
+        try:
+            K = np.array(K, dtype=float).reshape(3, 3)
+            size = (int(msg["width"]), int(msg["height"]))
+        except (KeyError, TypeError, ValueError):
+            return
+        if np.all(np.isfinite(K)) and K[0, 0] > 0 and K[1, 1] > 0:
+            with self._lock:
+                self.K, self.image_size = K, size
+
+    def capture(self) -> RGBDFrame | None:
+        with self._lock:
+            colour, depth, K = self._colour, self._depth, self.K
+        if colour is None or depth is None or K is None:
+            return None
+        now = time.monotonic()
+        if now - colour[1] > self.max_age_s or now - depth[1] > self.max_age_s:
+            return None
+        skew = abs(seconds_from_ros(colour[0]["header"]["stamp"]) - seconds_from_ros(depth[0]["header"]["stamp"]))
+        if skew > self.max_skew_s:
+            return None
+        rgb = decode_colour(colour[0], self.topics.colour)
+        metres = decode_depth(depth[0], self.topics.depth)
+        if metres.shape != rgb.shape[:2]:
+            raise HardwareError("bad_image", f"depth {metres.shape[1]}x{metres.shape[0]} on {self.topics.depth} is not registered to "
+                                             f"colour {rgb.shape[1]}x{rgb.shape[0]} on {self.topics.colour}: publish aligned depth "
+                                             f"(realsense2_camera align_depth:=true)")
+        return RGBDFrame(rgb=rgb, depth=metres, K=K.copy(), T_base_camera=self.T_base_camera.copy(),
+                         stamp=max(colour[1], depth[1]))

@@ -1,0 +1,71 @@
+"""The kinova-ros driver node's run state, shared by the arm and the gripper: ``in/stop`` and ``in/start``.
+
+``in/stop`` halts the arm at once and makes the driver ignore every motion
+command (joint velocities, trajectories, finger goals) until ``in/start``.
+The adapter therefore remembers that it stopped the driver and calls
+``in/start`` before the next command; the command waits for that answer
+(polled, never blocking) so it cannot reach the driver first.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+from hardware.errors import HardwareError
+from hardware.kinova.bridge import Bridge, PendingCall
+
+SERVICE_TIMEOUT_S = 2.0  # the driver answers stop/start within milliseconds; seconds mean it is gone
+
+
+class DriverNode:
+    """``/<prefix>_driver``: its topic names and its stop / start services."""
+
+    def __init__(self, bridge: Bridge, prefix: str):
+        self.bridge = bridge
+        self.prefix = prefix
+        self.node = f"/{prefix}_driver"
+        self._lock = threading.Lock()
+        self._stopped = False
+        self._start: PendingCall | None = None
+        self._start_sent = 0.0
+
+    def topic(self, name: str) -> str:
+        return f"{self.node}/{name}"
+
+    def stop(self) -> None:
+        """Call ``in/stop`` (best effort: when disconnected nothing can be sent, and nothing raises)."""
+        with self._lock:
+            self._stopped = True
+            self._start = None
+        try:
+            self.bridge.call_service(self.topic("in/stop"))
+        except HardwareError:
+            pass  # the connection is down: the goal cancel / reconnect logic of the arm takes over
+
+    def ready(self) -> tuple[bool, str]:
+        """(True, "") when commands may be sent now; (False, "") while ``in/start`` is in flight; (False, reason) on failure.
+
+        Starts the ``in/start`` call when the driver was stopped by this adapter.
+        """
+        with self._lock:
+            if not self._stopped:
+                return True, ""
+            if self._start is None:
+                self._start = self.bridge.call_service(self.topic("in/start"))  # HardwareError when disconnected
+                self._start_sent = time.monotonic()
+                return False, ""
+            if self._start.done:
+                if self._start.error is not None:
+                    error, self._start = self._start.error, None
+                    return False, f"driver_error: {self.topic('in/start')} failed ({error})"
+                self._stopped, self._start = False, None
+                return True, ""
+            if time.monotonic() - self._start_sent > SERVICE_TIMEOUT_S:
+                self._start = None
+                return False, f"timeout: {self.topic('in/start')} did not answer within {SERVICE_TIMEOUT_S:g} s"
+            return False, ""
+
+    def connection_lost(self) -> None:
+        """A start call in flight on the old connection will never be answered."""
+        with self._lock:
+            self._start = None

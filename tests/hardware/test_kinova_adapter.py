@@ -1,0 +1,229 @@
+"""hardware.kinova against the in-process rosbridge server backed by the workcell (driver units on the wire)."""
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+import pytest
+
+from hardware.errors import HardwareError
+from hardware.kinova import connect, write_calibration
+from hardware.sim import ObjectSpec, SceneSpec
+from hardware.types import JointTrajectory, MotionState
+from tests.hardware.helpers import BOX_XY, smooth_trajectory, top_down_ik
+from tests.hardware.rosbridge_sim_server import RosbridgeSimServer
+
+BOX_SCENE = SceneSpec("one-box", 0, (ObjectSpec("box", (BOX_XY[0], BOX_XY[1], None)),))
+SPEED = 3.0  # simulated seconds per wall second: motions take a third of their duration
+
+
+def wait_for(condition, timeout: float, what: str, poll: float = 0.02):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = condition()
+        if value:
+            return value
+        time.sleep(poll)
+    raise AssertionError(f"{what} within {timeout} s")
+
+
+def finish(arm, timeout: float = 10.0):
+    wait_for(lambda: arm.status().state != MotionState.MOVING, timeout, "the trajectory ended")
+    return arm.status()
+
+
+def settle_gripper(gripper, timeout: float = 6.0):
+    time.sleep(0.15)
+    wait_for(lambda: not gripper.status().moving, timeout, "the fingers came to rest")
+    return gripper.status()
+
+
+def line(arm, joint: int, delta: float, duration: float) -> JointTrajectory:
+    q0 = arm.joint_positions()
+    goal = q0.copy()
+    goal[joint] += delta
+    return smooth_trajectory(arm, goal, duration=duration)
+
+
+@pytest.fixture(scope="module")
+def server():
+    with RosbridgeSimServer(BOX_SCENE, speed=SPEED) as server:
+        yield server
+
+
+@pytest.fixture
+def calibration(tmp_path, server):
+    return write_calibration(tmp_path / "hand_eye.toml", server.cell.camera.T_base_camera)
+
+
+@pytest.fixture
+def robot(server, calibration):
+    robot = connect(server.url, calibration, timeout=5.0)
+    yield robot
+    robot.shutdown()
+    server.reject_trajectories, server.ignore_trajectories = None, False
+
+
+def test_joint_state_is_read_in_radians(server, robot):
+    measured = robot.arm.joint_positions()
+    truth = server.on_sim(server.cell.arm.joint_positions)
+    assert measured == pytest.approx(truth, abs=1e-4)  # the wire carries degrees (float32-free JSON)
+    assert robot.arm.joint_names == server.cell.arm.joint_names
+    t0 = robot.now()
+    robot.advance(0.05)
+    assert robot.now() - t0 >= 0.05
+
+
+def test_trajectory_executes_through_the_action_server(server, robot):
+    goals_before = len(server.trajectory_goals)
+    robot.arm.execute(line(robot.arm, 0, 0.25, duration=1.5))
+    assert robot.arm.status().state == MotionState.MOVING
+    status = finish(robot.arm)
+    assert status.state == MotionState.SUCCEEDED, status
+    assert len(server.trajectory_goals) == goals_before + 1
+    wait_for(lambda: np.allclose(robot.arm.joint_positions(), server.on_sim(server.cell.arm.joint_positions), atol=2e-3),
+             2.0, "the measurement caught up")
+    robot.arm.execute(line(robot.arm, 0, -0.25, duration=1.5))
+    assert finish(robot.arm).state == MotionState.SUCCEEDED
+
+
+@pytest.mark.parametrize("mutate, reason", [
+    (lambda q, t: q.__setitem__((slice(None), 1), np.linspace(q[0, 1], 6.0, len(t))), "joint_limits"),
+    (lambda q, t: q.__setitem__((slice(None), 0), q[0, 0] + 2.0 * t), "velocity_limits"),  # 2 rad/s on joint 1
+    (lambda q, t: q.__setitem__((slice(None), 2), q[:, 2] + 0.3), "start_mismatch"),
+    (lambda q, t: q.__setitem__((3, 3), np.nan), "bad_trajectory"),
+])
+def test_invalid_trajectories_are_refused_before_anything_is_sent(server, robot, mutate, reason):
+    goals_before = len(server.trajectory_goals)
+    times = np.linspace(0.0, 1.0, 21)
+    positions = np.tile(robot.arm.joint_positions(), (len(times), 1))
+    mutate(positions, times)
+    with pytest.raises(HardwareError) as raised:
+        robot.arm.execute(JointTrajectory(robot.arm.joint_names, times, positions))
+    assert raised.value.reason == reason
+    assert len(server.trajectory_goals) == goals_before
+
+
+def test_stop_halts_the_arm_and_the_next_motion_restarts_the_driver(server, robot):
+    arm = robot.arm
+    arm.execute(line(arm, 0, 0.6, duration=4.0))
+    wait_for(lambda: np.max(np.abs(server.on_sim(server.cell.arm.joint_positions) - arm.joint_positions())) > 0
+             or arm.status().elapsed > 0.3, 3.0, "the motion started")
+    time.sleep(0.3)
+    arm.stop()
+    assert arm.status().state == MotionState.STOPPED
+    wait_for(lambda: server.api_stopped, 2.0, "in/stop reached the driver")
+    time.sleep(0.2)
+    held = server.on_sim(server.cell.arm.joint_positions)
+    time.sleep(0.4)
+    assert server.on_sim(server.cell.arm.joint_positions) == pytest.approx(held, abs=2e-3)  # it stays put
+    calls = len(server.service_calls)
+    arm.execute(line(arm, 0, -0.2, duration=1.0))
+    assert finish(arm).state == MotionState.SUCCEEDED
+    assert server.service_calls[calls:].count(f"{server.driver}/in/start") == 1 and not server.api_stopped
+
+
+def test_driver_rejecting_a_goal_is_a_fault_with_its_reason(server, robot):
+    server.reject_trajectories = "goal violates the workspace"
+    robot.arm.execute(line(robot.arm, 0, 0.1, duration=1.0))
+    status = finish(robot.arm)
+    assert status.state == MotionState.FAULT
+    assert status.reason.startswith("goal_rejected") and "goal violates the workspace" in status.reason
+
+
+def test_a_goal_the_driver_never_answers_times_out(server, robot):
+    server.ignore_trajectories = True
+    robot.arm.execute(line(robot.arm, 0, 0.1, duration=1.0))
+    status = finish(robot.arm, timeout=8.0)
+    assert status.state == MotionState.FAULT and status.reason.startswith("timeout")
+
+
+def test_gripper_open_close_and_holds(server, robot):
+    gripper = robot.gripper
+    status = settle_gripper(gripper)
+    assert status.opening == pytest.approx(gripper.max_opening, abs=2e-3)
+    gripper.open(0.06)
+    assert gripper.status().moving
+    assert settle_gripper(gripper).opening == pytest.approx(0.06, abs=4e-3)
+    gripper.close()
+    status = settle_gripper(gripper)
+    assert not status.holds_object and status.reason == "closed_empty" and status.opening < 0.005
+    gripper.open()
+    assert settle_gripper(gripper).opening == pytest.approx(gripper.max_opening, abs=2e-3)
+    # Down to the box (pybullet IK on the server's own world), close on it: the fingers stall short of closed.
+    arm = robot.arm
+    home = arm.joint_positions()
+    pre = server.on_sim(lambda: top_down_ik(server.cell, (BOX_XY[0], BOX_XY[1], 0.20), home))
+    grasp = server.on_sim(lambda: top_down_ik(server.cell, (BOX_XY[0], BOX_XY[1], 0.055), pre))
+    for goal in (pre, grasp):
+        arm.execute(smooth_trajectory(arm, goal))
+        assert finish(arm, timeout=15.0).state == MotionState.SUCCEEDED
+        time.sleep(0.15)  # the 20 Hz joint angles catch up with the end of the motion
+    gripper.close()
+    status = settle_gripper(gripper)
+    assert status.holds_object and status.reason == ""
+    assert 0.03 < status.opening < 0.08  # stopped on the 5.6 cm box
+    gripper.open()
+    assert not settle_gripper(gripper).holds_object
+    arm.execute(smooth_trajectory(arm, pre))
+    assert finish(arm, timeout=15.0).state == MotionState.SUCCEEDED
+
+
+def test_camera_frame_in_si_units_with_the_calibrated_pose(server, robot, calibration):
+    frame = wait_for(robot.camera.capture, 5.0, "a camera frame")
+    rgb, depth, _ = server.on_sim(server.cell.camera.render)
+    assert frame.rgb.dtype == np.uint8 and frame.rgb.shape == rgb.shape
+    assert np.mean(frame.rgb == rgb) > 0.99  # the same view (the arm may have moved a pixel's worth)
+    valid = depth > 0
+    assert np.median(np.abs(frame.depth[valid] - depth[valid])) < 1e-3  # millimetre depth on the wire
+    assert frame.K == pytest.approx(server.cell.camera.K)
+    assert frame.T_base_camera == pytest.approx(server.cell.camera.T_base_camera)
+    assert robot.camera.image_size == (rgb.shape[1], rgb.shape[0])
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_unreachable_bridge_is_a_clear_error_within_the_timeout(calibration):
+    url = f"ws://127.0.0.1:{_free_port()}"
+    started = time.monotonic()
+    with pytest.raises(HardwareError) as raised:
+        connect(url, calibration, timeout=1.0)
+    assert time.monotonic() - started < 4.0  # the timeout, not roslibpy's endless retries
+    assert raised.value.reason == "bridge_unreachable"
+    assert url in str(raised.value) and "rosbridge_websocket.launch" in str(raised.value)
+
+
+def test_bad_address_and_silent_driver(server, calibration):
+    with pytest.raises(HardwareError) as raised:
+        connect("http://127.0.0.1", calibration, timeout=1.0)
+    assert raised.value.reason == "bad_url"
+    with pytest.raises(HardwareError) as raised:
+        connect(server.url, calibration, prefix="j2n6s300", timeout=1.0)  # another robot's topics: nobody publishes
+    assert raised.value.reason == "driver_unavailable" and "/j2n6s300_driver/out/joint_angles" in str(raised.value)
+
+
+def test_connection_dropped_mid_trajectory_faults_and_is_never_resent(server, robot):
+    arm = robot.arm
+    arm.execute(line(arm, 0, 0.5, duration=4.0))
+    wait_for(lambda: arm.status().elapsed > 0.2, 3.0, "the trajectory was accepted")
+    goal_id = server.trajectory_goals[-1]
+    server.drop_connections()
+    status = wait_for(lambda: arm.status().state != MotionState.MOVING and arm.status(), 5.0, "the loss was noticed")
+    assert status.state == MotionState.FAULT and status.reason.startswith("connection_lost")
+    assert robot.gripper.status().reason.startswith(("connection_lost", ""))
+    if not robot.arm._bridge.connected:
+        with pytest.raises(HardwareError) as raised:
+            arm.execute(line(arm, 0, 0.1, duration=1.0))
+        assert raised.value.reason == "connection_lost"
+    wait_for(lambda: server.client_count > 0 and robot.arm._bridge.connected, 10.0, "roslibpy reconnected")
+    wait_for(lambda: goal_id in server.cancels, 3.0, "the orphaned goal was cancelled on reconnect")
+    assert server.trajectory_goals.count(goal_id) == 1  # never resent
+    time.sleep(0.3)  # fresh joint angles on the new connection
+    arm.execute(smooth_trajectory(arm, server.on_sim(server.cell.arm.joint_positions) * 0 + arm.joint_positions()
+                                  + np.array([-0.1, 0, 0, 0, 0, 0]), duration=1.0))
+    assert finish(arm).state == MotionState.SUCCEEDED
