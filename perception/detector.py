@@ -57,9 +57,9 @@ class Detection:
 class DetectorConfig:
     """Widths of the unpruned network; pruning changes the conv shapes, which are read back from the weights."""
 
-    widths: tuple[int, int, int, int, int] = (16, 32, 64, 96, 128)  # stem, stride 4, 8, 16, 32
-    head_width: int = 32
-    input_size: tuple[int, int] = (320, 256)  # (width, height), multiples of 32
+    widths: tuple[int, int, int, int, int] = (16, 24, 48, 64, 96)  # stem, stride 4, 8, 16, 32
+    head_width: int = 24
+    input_size: tuple[int, int] = (256, 192)  # (width, height), multiples of 32: 0.4 x the 640x480 camera
     num_classes: int = len(CATEGORIES)
 
 

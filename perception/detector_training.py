@@ -345,7 +345,7 @@ class TrainConfig:
     weight_decay: float = 5e-4
     warmup_epochs: float = 1.0
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
 
 def train(

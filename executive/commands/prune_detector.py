@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--finetune-epochs", type=int, default=5, help="fine-tuning epochs per step, doubled on rollback (default 5)")
     parser.add_argument("--finetune-limit", type=int, default=20, help="no step fine-tunes longer than this (default 20)")
     parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--threads", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
 
 

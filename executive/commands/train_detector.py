@@ -30,8 +30,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument("--batch-size", type=int, default=16)
     parser.add_argument("--lr", type=float, default=2e-3)
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
-    parser.add_argument("--input-size", type=_size, default=(320, 256), help="network input WIDTHxHEIGHT (default 320x256)")
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: on a loaded shared CPU a second thread mostly waits)")
+    parser.add_argument("--input-size", type=_size, default=(256, 192), help="network input WIDTHxHEIGHT (default 256x192)")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint next to --out")
 
 
