@@ -86,7 +86,7 @@ class SegmentationParams:
     merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
     wall_fraction: float = 0.5  # share of steep pixels that makes a large part a wall
-    occluder_height: float = 0.008  # m above the object: something standing on it; also the height tolerance of its pieces
+    occluder_height: float = 0.008  # m above the object: something standing on it; height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2  # searches for pieces beyond occluders (each may reveal more occluders)
     neck_radius: int = 3  # working px: objects touching over a narrower neck are split
@@ -121,7 +121,9 @@ class Segmenter:
                 f"SegmentationParams.plane={self.params.plane!r}: use one of {', '.join(_PLANE_MODES)}",
             )
         if self.params.scale < 1:
-            raise PerceptionError("bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1")
+            raise PerceptionError(
+                "bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1"
+            )
         self._neck_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.params.neck_radius + 1,) * 2)
         self._gap_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.gap + 1,) * 2)
         self._crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.crease_radius + 1,) * 2)
@@ -146,7 +148,8 @@ class Segmenter:
         if isinstance(prompt, BoxPrompt):
             score *= _box_iou(region.bbox(), self._working_box(scene, prompt))
         mask = self._to_camera_resolution(region, height, width)
-        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt="point" if isinstance(prompt, PointPrompt) else "box")
+        kind = "point" if isinstance(prompt, PointPrompt) else "box"
+        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
 
     # ---------------------------------------------------------- preparation
     def _prepare(self, frame: RGBDFrame) -> "_Scene":
@@ -167,7 +170,9 @@ class Segmenter:
         if p.plane in ("auto", "known"):
             T_plane_camera = _known_plane(frame.T_base_camera)
             if T_plane_camera is None and p.plane == "known":
-                raise PerceptionError("no_plane", "frame.T_base_camera is not a finite rigid pose: cannot use the table plane z = 0")
+                raise PerceptionError(
+                    "no_plane", "frame.T_base_camera is not a finite rigid pose: cannot use the table plane z = 0"
+                )
         if T_plane_camera is not None:
             h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
             if p.plane == "auto":
@@ -273,7 +278,9 @@ class Segmenter:
         k = int(np.argmin(np.hypot(ii + i0 - i, jj + j0 - j)))
         return int(ii[k] + i0), int(jj[k] + j0)
 
-    def _object_of(self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None) -> list["_Region"]:
+    def _object_of(
+        self, scene: "_Scene", label: int, seed: tuple[int, int], box_parts: np.ndarray | None = None
+    ) -> list["_Region"]:
         """The object that part ``label`` belongs to: its parts merged, pieces split off by things
         standing on it joined, side walls taken back; several when objects of one colour touch over a neck.
         With ``box_parts`` (a flag per part: mostly inside the prompt box), parts of the object's colour and
@@ -315,7 +322,8 @@ class Segmenter:
         opened = cv2.morphologyEx(mask, cv2.MORPH_OPEN, self._neck_kernel)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(opened, connectivity=8)
         area = int(np.count_nonzero(mask))
-        big = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= max(p.neck_min_area, p.neck_min_fraction * area)]
+        min_area = max(p.neck_min_area, p.neck_min_fraction * area)
+        big = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= min_area]
         if len(big) < 2:
             return [region]
         # Only blobs joined by a neck split; pieces apart already (joined across an occluder) stay one object.
@@ -334,7 +342,9 @@ class Segmenter:
             blobs.append(_Region(region.mask & (nearest == nearest[i, j]), region.i0, region.j0))
         return blobs
 
-    def _pieces_behind_occluders(self, scene: "_Scene", growth: "_Growth", inner: np.ndarray, window, seed) -> list[int]:
+    def _pieces_behind_occluders(
+        self, scene: "_Scene", growth: "_Growth", inner: np.ndarray, window, seed
+    ) -> list[int]:
         """Parts of the object's colour at its height that the object reaches only across pixels standing
         higher than it (other objects lying on it) or across a gap of a pixel or two."""
         p = self.params
@@ -423,7 +433,8 @@ class Segmenter:
         if not np.any(in_box):
             raise PerceptionError(
                 "no_object_in_box",
-                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): nothing stands above the table inside it",
+                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): "
+                "nothing stands above the table inside it",
             )
         mu, mv = p.box_margin * (box[2] - box[0]), p.box_margin * (box[3] - box[1])
         window = (int(box[1] - mv), int(np.ceil(box[3] + mv)), int(box[0] - mu), int(np.ceil(box[2] + mu)))
@@ -465,7 +476,8 @@ class Segmenter:
         """The box in working pixels, clipped to the image (a box may reach past the image edge)."""
         s = scene.scale
         rows, cols = scene.foreground.shape
-        return (max(0.0, prompt.u0 / s), max(0.0, prompt.v0 / s), min(float(cols), prompt.u1 / s), min(float(rows), prompt.v1 / s))
+        u0, v0 = max(0.0, prompt.u0 / s), max(0.0, prompt.v0 / s)
+        return (u0, v0, min(float(cols), prompt.u1 / s), min(float(rows), prompt.v1 / s))
 
     # ------------------------------------------------------------ clean up
     def _take_walls(self, scene: "_Scene", region: "_Region") -> "_Region":
@@ -536,7 +548,8 @@ class Segmenter:
         agreement = 1.0 - np.count_nonzero(leak) / n_boundary
         ii, jj = np.nonzero(region.mask)
         hull = cv2.convexHull(np.stack([jj, ii], axis=1).astype(np.int32))
-        hull_area = cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0  # pixel-centre hull misses half a pixel rim
+        # The hull through pixel centres misses half a pixel all round.
+        hull_area = cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0
         solidity = min(1.0, ii.size / hull_area)
         return 0.5 * max(0.0, agreement) + 0.5 * solidity
 
@@ -651,7 +664,10 @@ class _Parts:
         self.steep = np.bincount(flat, steep.ravel()[where], minlength=count) / np.maximum(self.area, 1)
         # Boundary pixel pairs between two different parts, ordered (low label, high label).
         pairs = []
-        for a, b, ha, hb in ((labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]), (labels[:-1], labels[1:], h[:-1], h[1:])):
+        for a, b, ha, hb in (
+            (labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]),
+            (labels[:-1], labels[1:], h[:-1], h[1:]),
+        ):
             sel = (a != b) & (a > 0) & (b > 0)
             pairs.append((a[sel], b[sel], (hb[sel] - ha[sel])))
         la = np.concatenate([q[0] for q in pairs])
@@ -685,7 +701,8 @@ class _Parts:
         return j + self._c0, i + self._r0, bw, bh
 
     def neighbours(self, a: int) -> dict[int, tuple[int, float, float]]:
-        """Parts bordering part ``a``: {label: (boundary pixels, mean rise of that part over a, continuous fraction)}."""
+        """Parts bordering part ``a``: {label: (boundary pixels, mean rise of that part over a,
+        continuous fraction of the boundary)}."""
         found = self._cache.get(a)
         if found is not None:
             return found
@@ -696,7 +713,9 @@ class _Parts:
         ):
             first, last = np.searchsorted(sorted_labels, [a, a + 1])
             for k in order[first:last]:
-                found[int(other[k])] = (int(self._pair_count[k]), sign * float(self._pair_rise[k]), float(self._pair_continuity[k]))
+                found[int(other[k])] = (
+                    int(self._pair_count[k]), sign * float(self._pair_rise[k]), float(self._pair_continuity[k])
+                )
         self._cache[a] = found
         return found
 
@@ -723,7 +742,9 @@ def _steep(h: np.ndarray, slope: float) -> np.ndarray:
 def _plane_coordinate(T_plane_camera: np.ndarray, axis: int, depth, ray_x, ray_y) -> np.ndarray:
     """One coordinate (0 x, 1 y, 2 height) in the plane frame of every pixel of ``depth``."""
     R, t = T_plane_camera[:3, :3], T_plane_camera[:3, 3]
-    per_unit_depth = np.float32(R[axis, 0]) * ray_x[None, :] + np.float32(R[axis, 1]) * ray_y[:, None] + np.float32(R[axis, 2])
+    per_unit_depth = (
+        np.float32(R[axis, 0]) * ray_x[None, :] + np.float32(R[axis, 1]) * ray_y[:, None] + np.float32(R[axis, 2])
+    )
     return depth * per_unit_depth + np.float32(t[axis])
 
 
@@ -745,7 +766,9 @@ def _check_frame(frame: RGBDFrame) -> tuple[int, int]:
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
         raise PerceptionError("bad_frame", f"frame.rgb has shape {rgb.shape} dtype {rgb.dtype}: expected HxWx3 uint8")
     if depth.shape != rgb.shape[:2]:
-        raise PerceptionError("bad_frame", f"frame.depth has shape {depth.shape}: expected {rgb.shape[:2]} like frame.rgb")
+        raise PerceptionError(
+            "bad_frame", f"frame.depth has shape {depth.shape}: expected {rgb.shape[:2]} like frame.rgb"
+        )
     K = np.asarray(frame.K)
     if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise PerceptionError("bad_frame", "frame.K is not a 3x3 intrinsics matrix with positive focal lengths")
