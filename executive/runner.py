@@ -9,9 +9,12 @@ Each loop iteration (one tick):
   4. let 1/tick_hz seconds of robot time pass (the simulation steps its physics,
      sleeping to follow the wall clock when it was made with ``realtime``).
 
-The simulation without real-time pacing runs reproducible; with ``--realtime``
-robot time follows the wall clock and perception takes the robot time it
-takes, as on the real arm.
+The simulation without real-time pacing runs reproducible, and its clock
+stands still while there is nothing to do (no instruction running or
+queued): the loop then sleeps on the inbox instead of spinning physics, so
+waiting costs no CPU and a run does not depend on when instructions arrive.
+With ``--realtime`` robot time follows the wall clock (also when idle) and
+perception takes the robot time it takes, as on the real arm.
 
 A ``cancel`` handled in step 1 pre-empts the cycle in step 2 of the same
 iteration (the cancel guard fails and the running stage is terminated, a
@@ -30,6 +33,7 @@ from executive.instructions import GRASP_OPS, InstructionError, parse_line
 from executive.stack import Stack
 
 EXIT_OK = 0
+IDLE_POLL_S = 0.1  # wall seconds between interrupt checks while idle
 
 
 class Runner:
@@ -91,6 +95,15 @@ class Runner:
         while True:
             if self._interrupted is not None:
                 return self._shutdown(self._interrupted)
+            if self.reproducible and self.stack.instructions.idle and self.inbox.empty():
+                try:
+                    self._handle_item(*self.inbox.get(timeout=IDLE_POLL_S))
+                except queue.Empty:
+                    pass
+                if self.finished:
+                    self.stack.robot.arm.stop()
+                    return EXIT_OK
+                continue
             try:
                 self.step()
             except BaseException:
@@ -123,18 +136,20 @@ class Runner:
     def handle_inbox(self) -> None:
         while True:
             try:
-                client, line = self.inbox.get_nowait()
+                item = self.inbox.get_nowait()
             except queue.Empty:
                 return
-            if line is None:
-                if client == "stdin":
-                    self.quitting = True
-                else:  # a TCP client left: its queued cycles still run, their results go to the log only
-                    self.stack.events.replies.pop(client, None)
-                    self.stack.events.subscribers.pop(client, None)
-                    self.closers.pop(client, None)
-                continue
+            self._handle_item(*item)
+
+    def _handle_item(self, client: str, line: str | bytes | None) -> None:
+        if line is not None:
             self.handle_line(line, client)
+        elif client == "stdin":
+            self.quitting = True
+        else:  # a TCP client left: its queued cycles still run, their results go to the log only
+            self.stack.events.replies.pop(client, None)
+            self.stack.events.subscribers.pop(client, None)
+            self.closers.pop(client, None)
 
     def _ack(self, client: str, **fields) -> dict:
         return self.stack.events.emit("ack", to=client, **fields)
