@@ -95,6 +95,11 @@ class KinovaArm:
             self._measured_at = time.monotonic()
 
     @property
+    def connected(self) -> bool:
+        """Whether the rosbridge connection is up now (roslibpy reconnects by itself after a loss)."""
+        return self._bridge.connected
+
+    @property
     def has_measurement(self) -> bool:
         return self._measured is not None
 

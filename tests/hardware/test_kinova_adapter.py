@@ -108,8 +108,7 @@ def test_invalid_trajectories_are_refused_before_anything_is_sent(server, robot,
 def test_stop_halts_the_arm_and_the_next_motion_restarts_the_driver(server, robot):
     arm = robot.arm
     arm.execute(line(arm, 0, 0.6, duration=4.0))
-    wait_for(lambda: np.max(np.abs(server.on_sim(server.cell.arm.joint_positions) - arm.joint_positions())) > 0
-             or arm.status().elapsed > 0.3, 3.0, "the motion started")
+    wait_for(lambda: arm.status().elapsed > 0.1, 3.0, "the motion started")
     time.sleep(0.3)
     arm.stop()
     assert arm.status().state == MotionState.STOPPED
@@ -209,21 +208,22 @@ def test_bad_address_and_silent_driver(server, calibration):
 
 def test_connection_dropped_mid_trajectory_faults_and_is_never_resent(server, robot):
     arm = robot.arm
+    goals_before = len(server.trajectory_goals)
     arm.execute(line(arm, 0, 0.5, duration=4.0))
     wait_for(lambda: arm.status().elapsed > 0.2, 3.0, "the trajectory was accepted")
     goal_id = server.trajectory_goals[-1]
     server.drop_connections()
     status = wait_for(lambda: arm.status().state != MotionState.MOVING and arm.status(), 5.0, "the loss was noticed")
     assert status.state == MotionState.FAULT and status.reason.startswith("connection_lost")
-    assert robot.gripper.status().reason.startswith(("connection_lost", ""))
-    if not robot.arm._bridge.connected:
+    if not arm.connected:  # roslibpy comes back after about a second
         with pytest.raises(HardwareError) as raised:
             arm.execute(line(arm, 0, 0.1, duration=1.0))
         assert raised.value.reason == "connection_lost"
-    wait_for(lambda: server.client_count > 0 and robot.arm._bridge.connected, 10.0, "roslibpy reconnected")
+        assert robot.gripper.status().reason.startswith("connection_lost")
+    wait_for(lambda: server.client_count > 0 and arm.connected, 10.0, "roslibpy reconnected")
     wait_for(lambda: goal_id in server.cancels, 3.0, "the orphaned goal was cancelled on reconnect")
     assert server.trajectory_goals.count(goal_id) == 1  # never resent
     time.sleep(0.3)  # fresh joint angles on the new connection
-    arm.execute(smooth_trajectory(arm, server.on_sim(server.cell.arm.joint_positions) * 0 + arm.joint_positions()
-                                  + np.array([-0.1, 0, 0, 0, 0, 0]), duration=1.0))
+    arm.execute(line(arm, 0, -0.1, duration=1.0))
     assert finish(arm).state == MotionState.SUCCEEDED
+    assert len(server.trajectory_goals) == goals_before + 2 and server.trajectory_goals.count(goal_id) == 1
