@@ -83,6 +83,7 @@ class SegmentationParams:
     merge_step: float = 0.012  # m height step across a boundary still counted as continuous
     merge_rise: float = 0.018  # m a merged part may stand above the prompted part (more: an object on top)
     rise_continuity: float = 0.6  # boundary fraction without a step that lets a higher part join (a neck, a head)
+    rise_max_area: int = 250  # working px: a larger higher part is the top of an object standing on this one
     merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
     wall_fraction: float = 0.5  # share of steep pixels that makes a large part a wall
@@ -400,7 +401,9 @@ class Segmenter:
                 if growth.member[b] or continuity <= 0.25 or not self._joins(parts, growth, b):
                     continue
                 if parts.mean_h[b] > growth.ref + p.merge_rise and (
-                    continuity < p.rise_continuity or parts.steep[a] > p.wall_fraction
+                    continuity < p.rise_continuity
+                    or parts.steep[a] > p.wall_fraction
+                    or parts.area[b] > p.rise_max_area
                 ):
                     continue  # well above the object behind a depth step or up a wall: something standing on it
                 if rise > p.edge_height and (parts.area[b] < p.merge_flat_area or parts.steep[b] > p.wall_fraction):
