@@ -27,9 +27,8 @@ STATE_NAMES = ("pending", "active", "preempted", "succeeded", "aborted", "reject
 class GoalHandle:
     """One goal: its actionlib ``state`` (None until the server mentions it), the server's ``text``, the ``result``."""
 
-    def __init__(self, goal_id: str, epoch: int):
+    def __init__(self, goal_id: str):
         self.goal_id = goal_id
-        self.epoch = epoch  # the bridge epoch it was sent in
         self.sent_at = time.monotonic()
         self.state: int | None = None
         self.text = ""
@@ -87,7 +86,7 @@ class ActionClient:
         """Publish ``goal`` (the action's Goal message); HardwareError('connection_lost') when disconnected."""
         goal_id = f"{self._prefix}-{next(self._counter)}"
         stamp = ros_duration(time.time())
-        handle = GoalHandle(goal_id, self.bridge.epoch)
+        handle = GoalHandle(goal_id)
         with self._lock:
             self._goals = {k: g for k, g in self._goals.items() if not g.done}  # keep the table small
             self._goals[goal_id] = handle

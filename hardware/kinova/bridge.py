@@ -3,10 +3,9 @@
 roslibpy queues whatever is sent while the connection is down and delivers it
 after the next reconnect. For an arm that is the wrong thing: a trajectory
 planned before a drop would start moving after it. Every send here therefore
-carries the connection *epoch* it was made in and is dropped if the connection
-changed in between; sending while disconnected raises
-``HardwareError("connection_lost")``. Subscriptions and advertisements are
-renewed at once on every reconnect (roslibpy's own renewal waits a second).
+goes to the live connection at once or not at all: sending while disconnected
+raises ``HardwareError("connection_lost")``. Subscriptions and advertisements
+are renewed at once on every reconnect (roslibpy's own renewal waits a second).
 
 Callbacks (topic messages, service responses, connection events) run on
 roslibpy's event-loop thread: they must be short and must not block.
@@ -63,13 +62,13 @@ class PendingCall:
 
 
 class Bridge:
-    """A rosbridge connection with epoch-guarded sends, renewed subscriptions and loss / return listeners."""
+    """A rosbridge connection with live-only sends, renewed subscriptions and loss / return listeners."""
 
     def __init__(self, url: str, timeout: float):
         self.url = url
         parse_url(url)
         self._lock = threading.RLock()
-        self._epoch = 0
+        self._losses = 0
         self._connected = False
         self._closed = False
         self._subscriptions: dict[str, dict] = {}  # topic -> subscribe op
@@ -101,11 +100,6 @@ class Bridge:
         with self._lock:
             return self._connected and not self._closed
 
-    @property
-    def epoch(self) -> int:
-        """Increases on every loss of the connection: work begun in an older epoch is void."""
-        return self._epoch
-
     def on_lost(self, callback: Callable[[], None]) -> None:
         self._on_lost.append(callback)
 
@@ -120,7 +114,7 @@ class Bridge:
             # Renew this client's topics on the new connection before anyone may send on it.
             for op in list(self._advertised.values()) + list(self._subscriptions.values()):
                 proto.send_ros_message(roslibpy.Message(op))
-            reconnect = self._epoch > 0
+            reconnect = self._losses > 0
             self._connected = True
         if reconnect:
             for callback in self._on_back:
@@ -131,7 +125,8 @@ class Bridge:
         with self._lock:
             was_connected = self._connected
             self._connected = False
-            self._epoch += 1
+            self._proto = None
+            self._losses += 1
         if was_connected and not self._closed:
             for callback in self._on_lost:
                 callback()
@@ -143,23 +138,22 @@ class Bridge:
             return f"{prefix}:{self._ids}"
 
     def _send(self, op: dict, deliver: Callable | None = None) -> None:
-        """Send ``op`` on the current connection, or raise connection_lost; never later, never on another one."""
+        """Send ``op`` on the current connection, or raise connection_lost; never later, never on another one.
+
+        The message goes straight to the live protocol object: roslibpy's ``on_ready`` would queue it for the
+        next connection, and takes the event emitter's lock, which its own thread holds while it runs our
+        callbacks (a lock-order deadlock with the adapters' locks).
+        """
         with self._lock:
             if self._closed:
                 raise HardwareError("connection_lost", f"the rosbridge connection to {self.url} was shut down")
-            if not self._connected:
+            proto = self._proto if self._connected else None
+            if proto is None:
                 raise HardwareError("connection_lost", f"rosbridge at {self.url} is not connected (reconnecting)")
-            epoch = self._epoch
-
-        def send(proto):
-            if self._epoch == epoch and not self._closed:
-                if deliver is None:
-                    proto.send_ros_message(roslibpy.Message(op))
-                else:
-                    deliver(proto)
-            return proto
-
-        self._ros.factory.on_ready(send)
+            if deliver is None:
+                proto.send_ros_message(roslibpy.Message(op))  # schedules the write on roslibpy's loop; never blocks
+            else:
+                deliver(proto)
 
     def advertise(self, topic: str, message_type: str) -> None:
         op = {"op": "advertise", "id": self.next_id(f"advertise:{topic}"), "topic": topic, "type": message_type}

@@ -121,7 +121,10 @@ class RosCamera:
         now = time.monotonic()
         if now - colour[1] > self.max_age_s or now - depth[1] > self.max_age_s:
             return None
-        skew = abs(seconds_from_ros(colour[0]["header"]["stamp"]) - seconds_from_ros(depth[0]["header"]["stamp"]))
+        try:
+            skew = abs(seconds_from_ros(colour[0]["header"]["stamp"]) - seconds_from_ros(depth[0]["header"]["stamp"]))
+        except (KeyError, TypeError, ValueError):
+            raise HardwareError("bad_image", f"{self.topics.colour} / {self.topics.depth}: image without a header stamp") from None
         if skew > self.max_skew_s:
             return None
         rgb = decode_colour(colour[0], self.topics.colour)
