@@ -12,6 +12,7 @@ roslibpy's event-loop thread: they must be short and must not block.
 """
 from __future__ import annotations
 
+import logging
 import threading
 from typing import Callable
 from urllib.parse import urlsplit
@@ -25,6 +26,11 @@ TRANSPORT = "asyncio"  # per-process event loop of autobahn's asyncio flavour; n
 RECONNECT_MAX_DELAY_S = 5.0  # keep trying to come back every few seconds, never hours (roslibpy's default)
 PING_INTERVAL_S = 1.0  # websocket pings reveal a dead link (cable, Wi-Fi) without waiting for TCP's timeout
 PING_TIMEOUT_S = 3.0
+
+# roslibpy warns on stderr about its reconnect attempts; this adapter reports the same events as HardwareError
+# reasons and MotionStatus, so a command line stays one line. An application that sets a level keeps its own.
+if logging.getLogger("roslibpy").level == logging.NOTSET:
+    logging.getLogger("roslibpy").setLevel(logging.ERROR)
 
 
 def parse_url(url: str) -> tuple[str, int]:
