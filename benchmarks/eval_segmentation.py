@@ -3,11 +3,14 @@
 For every scene type (single, cluttered, stacked) and seed, the simulated workcell renders one
 camera frame; each object with enough visible pixels is prompted twice: a point prompt at its
 most interior visible pixel (where a user clicks) and a box prompt of its visible pixels'
-bounding box, jittered by a few pixels like a detector's box. Reported per (scene type, prompt
-type): mean mask IoU against the renderer's ground truth, and median / p90 latency of
-``Segmenter.segment``.
+bounding box with each side moved by up to 5% of the box size, like a detector's box. Reported per
+(scene type, prompt type): mean and minimum mask IoU against the renderer's ground truth (a
+PerceptionError counts as IoU 0), median / p90 wall-clock latency of ``Segmenter.segment`` and its
+median thread CPU time (OpenCV runs on one thread here, so that figure holds all the work; on a
+shared, loaded machine the wall clock runs above it).
 
-The default seeds (2000...) are held out: the tests use seeds below 100, tuning used 200-214 and 1000-1039.
+The default seeds (2000...) are held out: the tests use seeds below 100; tuning used 200-214,
+1000-1039 and 3000-3039.
 
     /work/venv/bin/python benchmarks/eval_segmentation.py [--seeds 2000-2019] [--json out.json]
 """
