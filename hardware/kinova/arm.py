@@ -72,7 +72,6 @@ class KinovaArm:
         self._goal_message: dict | None = None  # built, waiting for in/start before it is sent
         self._goal: GoalHandle | None = None
         self._orphan: GoalHandle | None = None  # active when the connection dropped: cancel it on return
-        self._started_at = 0.0
         self._accepted_at: float | None = None
         self._state = MotionState.IDLE
         self._reason = ""
@@ -188,7 +187,7 @@ class KinovaArm:
         with self._lock:
             self._trajectory = JointTrajectory(self.joint_names, times, positions, velocities)
             self._goal_message, self._goal = goal, None
-            self._started_at, self._accepted_at = time.monotonic(), None
+            self._accepted_at = None
             self._elapsed, self._max_error = 0.0, 0.0
             self._state, self._reason = MotionState.MOVING, ""
             self._advance()
@@ -202,7 +201,7 @@ class KinovaArm:
             try:
                 self._action.cancel(goal)
             except HardwareError:
-                pass  # disconnected: the goal is remembered as an orphan and cancelled on reconnect
+                pass  # disconnected: a goal lost with the connection is cancelled on reconnect (_connection_back)
 
     def _advance(self) -> None:
         """Move the current command along (send after in/start, follow the goal's state); caller holds the lock."""
