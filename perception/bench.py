@@ -131,12 +131,14 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         net = GraspNetwork.untrained(16, seed=seed, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = f"random init, latency only: {exc}"
 
+    if source not in ("auto", "sim", "synthetic"):
+        raise PerceptionError("bad_parameters", f"bench source {source!r}: use auto, sim or synthetic")
     scenes = None if source == "synthetic" else _sim_frames(frames, seed)
     if scenes is None:
         if source == "sim":
             raise PerceptionError("no_simulation", "hardware.sim is not available: use source='synthetic'")
         scenes = [synthetic_box_scene(seed + i) for i in range(frames)]
-        scene_note = "synthetic box on a table (hardware.sim not available)"
+        scene_note = "synthetic box on a table" + (" (hardware.sim not available)" if source == "auto" else "")
     else:
         scene_note = "hardware.sim SimWorkcell scene 'single', ground-truth mask"
 
