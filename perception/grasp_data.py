@@ -4,18 +4,25 @@ Each image is a top-down RGB-D frame of a seeded simulated scene (single,
 cluttered or stacked). Every visible object gets parallel-jaw grasp labels from
 an analytic test on its ground-truth mask and the depth map:
 
-- the grip height is set from the object's visible top and its lowest point;
-  the object's *solid* region is its mask where the surface is at least that high;
-- each finger is a flat pad ``jaw_size`` wide that closes along the grasp axis;
-  it touches the solid region at its outermost point within the pad (so a pad
-  never passes through the object);
-- the outward contour normals at both contacts must lie inside the friction
-  cone of the closing direction (half-angle ``atan(friction)``);
-- the opening (contact distance plus a margin on each side), converted to
-  metres at the grip height, must fit the gripper's maximum opening;
-- the strip each pad sweeps while closing must be free of anything higher than
-  the fingertips, read from the depth map (neighbours, stacked objects, the
-  object's own protrusions).
+- every candidate axis (centres on a grid over the object, 12 directions) is
+  tested at a grip height: half way up the object's local top, at most
+  ``grip_depth`` below it (quantised to 5 mm); the object's *solid* region is
+  its mask where the surface is at least that high;
+- each finger is a flat pad ``jaw_size`` wide, lowered just beyond the solid
+  run the axis crosses and closed inwards: it touches the farthest end of that
+  run within its width; the grasp is too wide when the run does not end within
+  the gripper's reach;
+- at both contacts the contour must be straight (a flat pad on a corner turns
+  the object instead of holding it) and its outward normal must lie inside the
+  friction cone of the closing direction (half-angle ``atan(friction)``);
+- the contact distance must be at most ``max_contact_width`` (wider grasps
+  close with barely bent fingers whose tips sit higher and slide over the
+  object) and, plus a margin on each side, fit the gripper's maximum opening,
+  in metres at the grip height;
+- the strip where each pad is lowered and closes must be free of anything
+  higher than the fingertips, read from the depth map (neighbours, stacked
+  objects, the object's own other parts);
+- the label's grip height is that of the highest surface between the contacts.
 
 A sample of the labels is then checked by simulated pick trials through the
 real arm (close there, lift, ``held``), and the count and success rate are
@@ -48,10 +55,10 @@ class LabelParams:
     friction: float = 0.5  # conservative: the sim's contact friction is 1.0
     margin: float = 0.01  # free travel added on each side of the contacts
     max_opening: float = 0.12  # the Jaco2's fingertip opening (jaco2.toml gripper.max_opening)
-    min_contact_width: float = 0.008
-    # Wider grasps close with the fingers barely bent, whose tips then sit about 2 cm
-    # higher than at a 4 cm grasp: they slide over the object (most trial failures).
-    max_contact_width: float = 0.075
+    # Simulated trials of the first data set: pinches of thin parts (openings about 4 cm,
+    # contacts under 2.5 cm: tape walls, tails, legs) held 6 of 27 times, 8 cm openings 28 of 43.
+    min_contact_width: float = 0.025
+    max_contact_width: float = 0.095  # whole-ring tape grasps (the hull width Algorithm 1 gives) fit
     jaw_size: float = 0.02  # finger pad width across the grasp axis
     pad_thickness: float = 0.012  # finger depth along the grasp axis, behind the pad
     grip_depth: float = 0.025  # how far below the object's top the fingertips close, at most

@@ -196,16 +196,18 @@ def executive_correction(frame, grasp, mask: np.ndarray, base: CorrectionParams 
     return replace(base, max_width_px=max_width_px, margin_px=base.margin_px * frame.width / 640)
 
 
-def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_inside: float = 0.95) -> dict:
+def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_inside: float = 0.95,
+             crop_mode: str = "default") -> dict:
     """Rectangle-metric accuracy of the best in-mask grasp per object, raw and after Algorithm 1.
 
-    For every labelled object (only held-out ones when ``held_out_only``) whose
-    ground-truth mask lies at least ``min_inside`` inside the network's default
-    crop (the one the executive's Perceive stage uses): the grasp is
-    argmax(Q * M) (perception.selection), corrected with the executive's
-    parameters, and it is correct when it matches one of that object's label
-    rectangles (perception.metric). images: LabelledImage items or paths of
-    their ``*_RGB.png`` files.
+    For every labelled object (only held-out ones when ``held_out_only``): the
+    grasp is argmax(Q * M) (perception.selection), corrected with the
+    executive's parameters, and it is correct when it matches one of that
+    object's label rectangles (perception.metric). ``crop_mode`` "default":
+    the network sees its default centred crop (what the executive's Perceive
+    stage uses) and only objects at least ``min_inside`` inside it count;
+    "object": a 224 px crop centred on each object, so every object counts.
+    images: LabelledImage items or paths of their ``*_RGB.png`` files.
     """
     totals = {"images": 0, "objects": 0, "raw": 0, "corrected": 0, "skipped_outside_crop": 0}
     per_category: dict[str, list[int]] = {}
@@ -219,7 +221,11 @@ def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_ins
             if not obj.grasps or (held_out_only and not obj.held_out):
                 continue
             mask = image.object_mask(obj.index)
-            if _inside_fraction(mask, crop) < min_inside:
+            if crop_mode == "object":
+                vs, us = np.nonzero(mask)
+                crop = CropTransform.around((float(us.mean()), float(vs.mean())), mask.shape)
+                maps = None
+            elif _inside_fraction(mask, crop) < min_inside:
                 totals["skipped_outside_crop"] += 1
                 continue
             if maps is None:
@@ -441,6 +447,7 @@ def accuracy_table(weights: str | Path, data_dir: str | Path, reference: str | P
             "weights": str(path),
             "channel_size": network.channel_size,
             "test_held_out_objects": evaluate(network, test_files, held_out_only=True),
+            "test_held_out_objects_object_crop": evaluate(network, test_files, held_out_only=True, crop_mode="object"),
             "val_image_split": evaluate(network, val_files),
             "latency": network_latency_ms(network, frame, latency_repeats),
         }
@@ -452,7 +459,7 @@ def format_table(rows: dict) -> str:
     lines = ["| network | split | images | objects | raw | corrected | forward ms (median) |",
              "|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
-        for split in ("test_held_out_objects", "val_image_split"):
+        for split in ("test_held_out_objects", "test_held_out_objects_object_crop", "val_image_split"):
             r = row[split]
             lines.append(f"| {name} (ch{row['channel_size']}) | {split} | {r['images']} | {r['objects']} | "
                          f"{100 * r['raw_accuracy']:.1f}% | {100 * r['corrected_accuracy']:.1f}% | "

@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
                 manifest_path(args.data).write_text(json.dumps(manifest, indent=1))
         if args.trials:
             bar = Progress(args.trials, "trials")
-            trial_check_labels(args.data, args.trials, seed=args.seed, progress=bar.update)
+            trial_check_labels(args.data, args.trials, seed=args.seed, progress=lambda done, total: bar.update(done))
         if args.out is None:
             return 0
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
