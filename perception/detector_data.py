@@ -84,8 +84,12 @@ def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> d
     }
 
 
-def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), log: Callable[[str], None] = print) -> dict:
-    """Render ``config.n_images`` scenes into ``folder``; resumes if the folder already holds some of them."""
+def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), log: Callable[[str], None] = print,
+                   command: str | None = None) -> dict:
+    """Render ``config.n_images`` scenes into ``folder``; resumes if the folder already holds some of them.
+
+    ``command`` (the command line that asked for it) is recorded in the index for the weights' metadata.
+    """
     from hardware.sim import SimWorkcell  # pybullet only when rendering
 
     folder = Path(folder)
@@ -128,6 +132,8 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
         "images": entries,
         "splits": split_indices(config.n_images, config.split, config.seed),
     }
+    if command:
+        index["command"] = command
     (folder / "dataset.json").write_text(json.dumps(index))
     log(f"wrote {folder / 'dataset.json'}: {config.n_images} images, {int(instances.sum())} instances")
     return index

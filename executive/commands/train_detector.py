@@ -22,6 +22,10 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _command_line() -> str:
+    return "executive " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="data set folder (written by --generate; keep it outside git)")
     parser.add_argument("--out", type=Path, help="weights file to write (+ .json metadata, .ckpt checkpoint, .log.jsonl per-epoch log)")
@@ -46,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     if args.generate is not None:
         if args.generate < 10:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
-        render_dataset(args.data, RenderConfig(n_images=args.generate, seed=args.seed))
+        render_dataset(args.data, RenderConfig(n_images=args.generate, seed=args.seed), command=_command_line())
     if args.out is None:
         return 0
 
@@ -67,8 +71,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"test split ({metrics['test']['images']} images): mAP50 {metrics['test']['mAP50']:.3f}  mAP50-95 {metrics['test']['mAP50-95']:.3f}")
     for name, m in metrics["test"]["per_class"].items():
         print(f"  {name:10s} AP50 {m['AP50']:.3f}  AP50-95 {m['AP50-95']:.3f}  ({m['instances']} instances)")
-    command = "executive " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    extra = {"training": {**vars(train_config), "final_epoch": history[-1] if history else None}, "metrics": metrics, "commands": [command]}
+    commands = [c for c in (data.info.get("command"), _command_line()) if c]
+    extra = {"training": {**vars(train_config), "final_epoch": history[-1] if history else None}, "metrics": metrics, "commands": commands}
     save_weights(ema_model, out, metadata_for(ema_model, data, net_config, extra))
     print(f"wrote {out} and {out.with_suffix('.json')}")
     return 0
