@@ -14,7 +14,9 @@ of every prunable layer's original channels). One step:
    retry the same step; stop when E would exceed the fine-tuning limit.
 
 Each attempt becomes one row of the Table-4-style report: ratio, parameters,
-MACs, frames per second on this CPU, mAP50, accepted / rolled back.
+MACs, frames per second on this CPU (all attempts timed together at the end,
+interleaved, so that the shared machine's load does not decide the ranking),
+mAP50, accepted / rolled back.
 """
 from __future__ import annotations
 
@@ -48,25 +50,34 @@ def count_macs_and_params(model: nn.Module, input_size: tuple[int, int]) -> tupl
 
 
 @torch.no_grad()
-def measure_fps(model: nn.Module, input_size: tuple[int, int], threads: int = 1, repeats: int = 30) -> float:
-    """Frames per second of the network alone (batch 1, median latency) on this CPU with ``threads`` threads."""
+def measure_fps(models: list[nn.Module], input_size: tuple[int, int], threads: int = 1, rounds: int = 10, repeats: int = 10) -> list[float]:
+    """Frames per second of each network alone (batch 1) on this CPU with ``threads`` threads.
+
+    The CPU is shared, so the models are timed in interleaved rounds (each sees the
+    same background load) and the 10th-percentile latency is used: the least
+    disturbed runs, comparable between models.
+    """
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
-    was_training = model.training
-    model.eval()
+    modes = [m.training for m in models]
     x = torch.rand(1, 3, input_size[1], input_size[0])
+    times: list[list[float]] = [[] for _ in models]
     try:
-        for _ in range(5):
-            model(x)
-        times = []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            model(x)
-            times.append(time.perf_counter() - t0)
+        for m in models:
+            m.eval()
+            for _ in range(3):
+                m(x)
+        for _ in range(rounds):
+            for m, samples in zip(models, times):
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    m(x)
+                    samples.append(time.perf_counter() - t0)
     finally:
         torch.set_num_threads(previous)
-        model.train(was_training)
-    return float(1.0 / np.median(times))
+        for m, mode in zip(models, modes):
+            m.train(mode)
+    return [float(1.0 / np.percentile(samples, 10)) for samples in times]
 
 
 def prune_step(model: nn.Module, input_size: tuple[int, int], done_ratio: float, target_ratio: float) -> nn.Module:
@@ -86,14 +97,13 @@ def prune_step(model: nn.Module, input_size: tuple[int, int], done_ratio: float,
     return model
 
 
-def _row(step, ratio, model, input_size, metrics, epochs, status, fps_threads) -> dict:
+def _row(step, ratio, model, input_size, metrics, epochs, status) -> dict:
     macs, params = count_macs_and_params(model, input_size)
     return {
         "step": step,
         "ratio": round(ratio, 4),
         "parameters": params,
         "MACs": macs,
-        "FPS": round(measure_fps(model, input_size, fps_threads), 1),
         "mAP50": round(metrics["mAP50"], 4),
         "mAP50-95": round(metrics["mAP50-95"], 4),
         "finetune_epochs": epochs,
@@ -112,7 +122,8 @@ def prune_detector(
     """Algorithm 2. Returns (the last accepted model, the report rows); row 0 is the unpruned model."""
     model = copy.deepcopy(model).eval()
     base = evaluate(model, data, "val")
-    rows = [_row(0, 0.0, model, data.input_size, base, 0, "baseline", config.fps_threads)]
+    rows = [_row(0, 0.0, model, data.input_size, base, 0, "baseline")]
+    timed = [model]  # every attempt's network, timed together at the end
     log(f"baseline: {rows[0]}")
     accepted, accepted_ratio = model, 0.0
     step, epochs = 1, config.finetune_epochs
@@ -123,7 +134,8 @@ def prune_detector(
         candidate, _ = train(candidate, data, replace(finetune, epochs=epochs), log=log, log_file=log_file)
         metrics = evaluate(candidate, data, "val")
         ok = base["mAP50"] - metrics["mAP50"] <= config.tolerance
-        rows.append(_row(step, target, candidate, data.input_size, metrics, epochs, "accepted" if ok else "rolled back", config.fps_threads))
+        rows.append(_row(step, target, candidate, data.input_size, metrics, epochs, "accepted" if ok else "rolled back"))
+        timed.append(candidate)
         log(f"step {step}: {rows[-1]}")
         if ok:
             accepted, accepted_ratio = candidate, target
@@ -133,6 +145,8 @@ def prune_detector(
             break
         else:
             epochs *= 2
+    for row, fps in zip(rows, measure_fps(timed, data.input_size, config.fps_threads)):
+        row["FPS"] = round(fps, 1)
     return accepted.eval(), rows
 
 

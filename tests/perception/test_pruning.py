@@ -47,3 +47,4 @@ def test_accepted_steps_reach_the_target_ratio(tmp_path):
     assert rows[2]["parameters"] < rows[1]["parameters"] < rows[0]["parameters"]
     assert sum(p.numel() for p in pruned.parameters()) == rows[2]["parameters"]
     assert pruned.stage4[0].conv.out_channels == 16
+    assert all(r["FPS"] > 0 for r in rows)
