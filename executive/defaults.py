@@ -1,7 +1,9 @@
 """Defaults shared by ``executive run``, the stack and the benchmark; import-light so ``--help`` stays instant."""
+from pathlib import Path
 
-# The default scene of `executive run`: a cluttered table holding most categories (two bananas, lemons,
-# mangoes, a bottle and a horse), so that a first `grasp banana` or a click has a target.
-DEFAULT_SCENE = "cluttered"
-DEFAULT_SEED = 1
+# The default scene of `executive run`: the embedded scene file of hardware.sim (a banana, a box, a lemon,
+# a bottle and a tape, apart on the table), so that a first `grasp banana` or a click has a target.
+# Located without importing hardware.sim, which would load pybullet.
+DEFAULT_SCENE = str(Path(__file__).resolve().parents[1] / "hardware" / "sim" / "default_scene.json")
+DEFAULT_SEED = 0
 DEFAULT_TICK_HZ = 30.0

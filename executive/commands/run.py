@@ -51,7 +51,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
     parser.add_argument("--backend", choices=("sim",), default="sim", help="robot backend (default: sim)")
     parser.add_argument("--scene", default=DEFAULT_SCENE,
-                        help=f"single | cluttered | stacked | a scene JSON file (default: {DEFAULT_SCENE})")
+                        help="single | cluttered | stacked | a scene JSON file (default: the embedded scene "
+                             "hardware/sim/default_scene.json)")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"scene seed (default: {DEFAULT_SEED})")
     parser.add_argument("--listen", metavar="HOST:PORT",
                         help="serve instructions to TCP clients (loopback unless HOST says otherwise) instead of stdin")
