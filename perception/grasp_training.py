@@ -19,7 +19,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Callable
 
@@ -30,8 +30,9 @@ import torch.nn.functional as F
 
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
-from perception.grasp_data import LabelledImage, list_images, read_labelled_image
+from perception.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
 from perception.grasp_net import GenerativeResnet, GraspNetwork, INPUT_CHANNELS, save_state_dict
+from perception.lift import pixels_for_distance
 from perception.metric import grasp_matches
 from perception.postprocess import PostprocessParams, net_targets, wrap_angle
 from perception.preprocess import NET_INPUT_SIZE, CropTransform, fill_depth_holes, normalise_depth, normalise_rgb
@@ -185,10 +186,6 @@ def executive_correction(frame, grasp, mask: np.ndarray, base: CorrectionParams 
                          max_opening: float = 0.12) -> CorrectionParams:
     """Algorithm 1's parameters as the executive's CorrectPose stage sets them: the width bound is the
     gripper's opening in pixels at the object, the margin is the default (given for 640 px wide images)."""
-    from dataclasses import replace
-
-    from perception.lift import pixels_for_distance
-
     try:
         max_width_px = pixels_for_distance(frame, grasp.center, max_opening, mask)
     except PerceptionError:
@@ -209,7 +206,7 @@ def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_ins
     "object": a 224 px crop centred on each object, so every object counts.
     images: LabelledImage items or paths of their ``*_RGB.png`` files.
     """
-    totals = {"images": 0, "objects": 0, "raw": 0, "corrected": 0, "skipped_outside_crop": 0}
+    totals = {"images": 0, "objects": 0, "raw": 0, "corrected": 0, "corrected_label_margin": 0, "skipped_outside_crop": 0}
     per_category: dict[str, list[int]] = {}
     for item in images:
         image = item if isinstance(item, LabelledImage) else read_labelled_image(item)
@@ -234,13 +231,19 @@ def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_ins
             try:
                 raw = select_grasps(maps, mask, k=1)[0]
                 raw_ok = grasp_matches(raw, truth)
-                corrected = correct_grasp(raw, mask, executive_correction(frame, raw, mask)).grasp
-                corrected_ok = grasp_matches(corrected, truth)
+                params = executive_correction(frame, raw, mask)
+                corrected_ok = grasp_matches(correct_grasp(raw, mask, params).grasp, truth)
+                # Algorithm 1's margin is set per annotation style (the paper: 25 px Cornell, 5 px Jacquard);
+                # the labels here add LabelParams.margin on each side.
+                label_margin = pixels_for_distance(frame, raw.center, 2 * LabelParams().margin, mask)
+                matched = correct_grasp(raw, mask, replace(params, margin_px=label_margin)).grasp
+                label_margin_ok = grasp_matches(matched, truth)
             except PerceptionError:
-                raw_ok = corrected_ok = False
+                raw_ok = corrected_ok = label_margin_ok = False
             totals["objects"] += 1
             totals["raw"] += int(raw_ok)
             totals["corrected"] += int(corrected_ok)
+            totals["corrected_label_margin"] += int(label_margin_ok)
             c = per_category.setdefault(obj.category, [0, 0, 0])
             c[0] += 1
             c[1] += int(raw_ok)
@@ -252,6 +255,7 @@ def evaluate(network: GraspNetwork, images, held_out_only: bool = False, min_ins
         **totals,
         "raw_accuracy": totals["raw"] / n,
         "corrected_accuracy": totals["corrected"] / n,
+        "corrected_label_margin_accuracy": totals["corrected_label_margin"] / n,
         "per_category": {k: {"objects": v[0], "raw": v[1] / v[0], "corrected": v[2] / v[0]}
                          for k, v in sorted(per_category.items())},
     }
@@ -456,13 +460,15 @@ def accuracy_table(weights: str | Path, data_dir: str | Path, reference: str | P
 
 def format_table(rows: dict) -> str:
     """The accuracy table as Markdown."""
-    lines = ["| network | split | images | objects | raw | corrected | forward ms (median) |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| network | split | images | objects | raw | corrected (executive, 25 px margin) | "
+             "corrected (label margin) | forward ms (median) |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, row in rows.items():
         for split in ("test_held_out_objects", "test_held_out_objects_object_crop", "val_image_split"):
             r = row[split]
             lines.append(f"| {name} (ch{row['channel_size']}) | {split} | {r['images']} | {r['objects']} | "
                          f"{100 * r['raw_accuracy']:.1f}% | {100 * r['corrected_accuracy']:.1f}% | "
+                         f"{100 * r['corrected_label_margin_accuracy']:.1f}% | "
                          f"{row['latency']['forward_median_ms']:.1f} |")
     return "\n".join(lines)
 
