@@ -1,6 +1,6 @@
 """Speed and success figures of motion planning (``executive bench plan``).
 
-``run()`` returns a dict: times in ms as {"median", "p90", "n"}; ``plan`` is
+``run()`` returns a dict: times in ms as {"median_ms", "p90_ms", "n"}; ``plan`` is
 the wall time of one full pick-and-place plan from home (``plan_cpu`` the
 same measured as this thread's CPU time, which other processes on a shared
 machine do not inflate); ``ik`` one top-down grasp IK from home;
@@ -25,7 +25,7 @@ from motion.planning import PickAndPlacePlanner
 
 def _figure(samples_s: list[float]) -> dict:
     ms = np.asarray(samples_s) * 1000.0
-    return {"median": float(np.median(ms)), "p90": float(np.percentile(ms, 90)), "n": len(ms)}
+    return {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)), "n": len(ms)}
 
 
 def random_top_down_grasps(n: int, seed: int, clearance: float) -> list[np.ndarray]:

@@ -1,12 +1,17 @@
-"""Perception latency benchmark: pre-processing, network, selection, correction, lift per frame.
+"""Perception latency benchmark: every step of one frame, from the camera image to a base-frame grasp.
 
-``run(frames=50)`` times every step on frames of the simulated workcell
-(``hardware.sim.SimWorkcell``, scene "single", ground-truth mask of the object)
-when the simulation is installed, otherwise on a synthetic top-down frame of
-a box on a textured table seen by the workcell camera of ``jaco2.toml``
-(``synthetic_box_scene``). Latency does not depend on the weights: with the
-shipped weights missing the benchmark uses a randomly initialised network of
-the same architecture and says so in its output.
+``run(frames=50, mode="click")`` times, per frame of the simulated workcell
+(``hardware.sim.SimWorkcell`` on its embedded default scene, a new target
+object each frame): pre-processing, the grasp network, post-processing, target
+selection (``mode="click"``: the segmenter with a point prompt at a pixel
+inside the object; ``mode="category"``: the detector, then the segmenter with
+its best box of the object's category), mask-guided grasp selection,
+geometric correction and the lift to 3D. ``mode=None`` skips target selection
+and uses the ground-truth mask. Without hardware.sim the frames are synthetic
+(a box on a textured table seen by the workcell camera of ``jaco2.toml``, see
+``synthetic_box_scene``) and the mask is the box's. Latency does not depend on
+the weights: with the shipped weights missing the benchmark uses a randomly
+initialised network of the same architecture and says so in its output.
 """
 from __future__ import annotations
 
@@ -18,7 +23,8 @@ import numpy as np
 
 from hardware.types import RGBDFrame
 
-STEPS = ("preprocess", "network", "postprocess", "selection", "correction", "lift")
+STEPS = ("preprocess", "network", "postprocess", "detection", "segmentation", "selection", "correction", "lift")
+MODES = ("click", "category")
 
 
 def workcell_camera(width: int | None = None, height: int | None = None) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
@@ -85,18 +91,24 @@ def synthetic_box_scene(seed: int = 0, size=(0.06, 0.035, 0.05), yaw: float = 0.
 
 
 def _sim_frames(frames: int, seed: int):
-    """(frame, mask) pairs from the pybullet workcell, or None when hardware.sim is not available."""
+    """(frame, ground-truth mask, click (u, v), category) per frame from the pybullet workcell's default scene,
+    the target cycling over its objects; None when hardware.sim is not available."""
     try:
-        from hardware.sim import SimWorkcell
+        from hardware.sim import DEFAULT_SCENE_FILE, SimWorkcell
     except ImportError:
         return None
     out = []
-    with SimWorkcell(scene="single", seed=seed) as cell:
-        target = cell.objects[0]
-        for _ in range(frames):
+    with SimWorkcell(scene=DEFAULT_SCENE_FILE, seed=seed) as cell:
+        ids = cell.segmentation()
+        for i in range(frames):
+            target = cell.objects[i % len(cell.objects)]
             frame = cell.robot.camera.capture()
-            if frame is not None:
-                out.append((frame, cell.segmentation() == target.id))
+            mask = ids == target.id
+            rows, cols = np.nonzero(mask)
+            click = (int(np.median(cols)), int(np.median(rows)))
+            if not mask[click[1], click[0]]:
+                click = (int(cols[len(cols) // 2]), int(rows[len(rows) // 2]))
+            out.append((frame, mask, click, target.category))
             cell.robot.advance(1.0 / 30)
     return out
 
@@ -107,10 +119,13 @@ def _figures(samples: list[float]) -> dict[str, float]:
 
 
 def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, channels_last: bool = True,
-        num_threads: int | None = None, seed: int = 0, source: str = "auto") -> dict:
+        num_threads: int | None = None, seed: int = 0, source: str = "auto", mode: str | None = "click",
+        detector_weights: str | Path | None = None) -> dict:
     """Median and p90 ms per step over ``frames`` frames, plus totals and what was measured.
 
     source: "auto" (simulation if available, else synthetic), "sim" or "synthetic".
+    mode: "click" (point-prompt segmentation), "category" (detector + box-prompt segmentation) or None
+    (ground-truth mask, no target selection).
     """
     import torch
 
@@ -120,8 +135,13 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     from perception.lift import lift_grasp, pixels_for_distance
     from perception.postprocess import maps_to_camera, postprocess_net_output
     from perception.preprocess import preprocess
+    from perception.segmentation import BoxPrompt, PointPrompt, segment
     from perception.selection import select_grasps
 
+    if mode not in (None, *MODES):
+        raise PerceptionError("bad_parameters", f"bench mode {mode!r}: use click, category or None")
+    if source not in ("auto", "sim", "synthetic"):
+        raise PerceptionError("bad_parameters", f"bench source {source!r}: use auto, sim or synthetic")
     try:
         net = GraspNetwork.load(weights, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = net.source
@@ -130,50 +150,76 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
             raise
         net = GraspNetwork.untrained(16, seed=seed, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = f"random init, latency only: {exc}"
+    detector = None
+    if mode == "category":
+        from perception.detector import Detector, find_category
 
-    if source not in ("auto", "sim", "synthetic"):
-        raise PerceptionError("bad_parameters", f"bench source {source!r}: use auto, sim or synthetic")
+        detector = Detector.load(detector_weights)
+
     scenes = None if source == "synthetic" else _sim_frames(frames, seed)
     if scenes is None:
         if source == "sim":
             raise PerceptionError("no_simulation", "hardware.sim is not available: use source='synthetic'")
-        scenes = [synthetic_box_scene(seed + i) for i in range(frames)]
+        scenes = []
+        for i in range(frames):
+            frame, mask = synthetic_box_scene(seed + i)
+            rows, cols = np.nonzero(mask)
+            scenes.append((frame, mask, (int(np.median(cols)), int(np.median(rows))), "box"))
         scene_note = "synthetic box on a table" + (" (hardware.sim not available)" if source == "auto" else "")
     else:
-        scene_note = "hardware.sim SimWorkcell scene 'single', ground-truth mask"
+        scene_note = "hardware.sim SimWorkcell default scene, target cycling over its objects"
+    scene_note += {None: ", ground-truth mask", "click": ", point prompt inside the target",
+                   "category": ", detector box of the target's category"}[mode]
 
-    def one_frame(frame: RGBDFrame, mask: np.ndarray) -> list[float]:
-        stamps = [time.perf_counter()]
+    def one_frame(frame: RGBDFrame, gt_mask: np.ndarray, click, category: str) -> dict[str, float]:
+        stamps = {"start": time.perf_counter()}
         crop = net.default_crop(frame)
         x = preprocess(frame.rgb, frame.depth, crop)
-        stamps.append(time.perf_counter())
+        stamps["preprocess"] = time.perf_counter()
         raw = net.infer(x)
-        stamps.append(time.perf_counter())
+        stamps["network"] = time.perf_counter()
         maps = maps_to_camera(postprocess_net_output(raw, net.postprocess_params), crop)
-        stamps.append(time.perf_counter())
+        stamps["postprocess"] = time.perf_counter()
+        mask = gt_mask
+        if mode == "category":
+            box = find_category(detector.detect(frame), category).box
+            stamps["detection"] = time.perf_counter()
+            mask = segment(frame, BoxPrompt(*box)).mask
+            stamps["segmentation"] = time.perf_counter()
+        elif mode == "click":
+            mask = segment(frame, PointPrompt(*click)).mask
+            stamps["segmentation"] = time.perf_counter()
         grasps = select_grasps(maps, mask, k=5)
-        stamps.append(time.perf_counter())
+        stamps["selection"] = time.perf_counter()
         params = CorrectionParams(max_width_px=pixels_for_distance(frame, grasps[0].center, 0.12, mask))
         result = correct_grasp(grasps[0], mask, params)
-        stamps.append(time.perf_counter())
+        stamps["correction"] = time.perf_counter()
         lift_grasp(result.grasp, frame, mask)
-        stamps.append(time.perf_counter())
-        return list(np.diff(stamps))
+        stamps["lift"] = time.perf_counter()
+        names = list(stamps)
+        return {name: stamps[name] - stamps[prev] for prev, name in zip(names, names[1:])}
 
     one_frame(*scenes[0])  # warm-up: one-off allocations and thread start-up are not per-frame latency
     times: dict[str, list[float]] = {k: [] for k in (*STEPS, "total", "network_selection_correction")}
-    for frame, mask in scenes:
-        steps = dict(zip(STEPS, one_frame(frame, mask)))
+    failures: dict[str, int] = {}
+    for scene in scenes:
+        try:
+            steps = one_frame(*scene)
+        except PerceptionError as exc:  # e.g. the detector missed the category in this frame: not a latency sample
+            failures[exc.reason] = failures.get(exc.reason, 0) + 1
+            continue
         for name, dt in steps.items():
             times[name].append(dt)
         times["total"].append(sum(steps.values()))
         times["network_selection_correction"].append(steps["network"] + steps["selection"] + steps["correction"])
     return {
-        "frames": len(scenes),
+        "frames": len(times["total"]),
+        "mode": mode,
         "scene": scene_note,
         "weights": weights_note,
         "fold_batchnorm": fold,
         "channels_last": channels_last,
         "threads": torch.get_num_threads(),
+        "failed_frames": failures,
         **{name: _figures(samples) for name, samples in times.items() if samples},
     }

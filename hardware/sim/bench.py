@@ -1,6 +1,6 @@
 """Speed figures of the simulated workcell (``executive bench``): scene build, frame render, simulation rate.
 
-``run()`` returns a dict of figures; times are in ms as {"median": ..., "p90": ...};
+``run()`` returns a dict of figures; times are in ms as {"median_ms": ..., "p90_ms": ...};
 ``sim_speed_<scene>`` is simulated seconds per wall second while the arm executes a
 trajectory (and the gripper controller runs) in that scene.
 """
@@ -17,7 +17,7 @@ from hardware.types import JointTrajectory, MotionState
 
 def _figure(samples_s: list[float]) -> dict:
     ms = np.asarray(samples_s) * 1000.0
-    return {"median": float(np.median(ms)), "p90": float(np.percentile(ms, 90)), "n": len(ms)}
+    return {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)), "n": len(ms)}
 
 
 def _timed(fn) -> float:
