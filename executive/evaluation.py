@@ -27,9 +27,7 @@ import numpy as np
 
 SCENE_TYPES = ("single", "cluttered", "stacked")
 MODES = ("click", "category")
-LIFT_HEIGHT = 0.10  # m above the table: the paper's "lifted"
-HOLD_S = 2.0  # s lifted without slipping
-SLIP_TOLERANCE = 0.01  # m the object may move in the gripper while held
+HOLD_S = 2.0  # s lifted without slipping: the paper's criterion, with the simulation's lifted height and slip
 PLACE_RADIUS = 0.10  # m from the drop zone centre (x, y)
 SETTLE_S = 1.0  # s of physics after the result before the placement is judged
 MAX_ROBOT_S = 240.0  # s of robot time a trial may take before it counts as a timeout
@@ -93,6 +91,9 @@ class _GraspJudge:
     """Watches the candidate objects every tick: how long each stays lifted without slipping in the grip."""
 
     def __init__(self, sim, objects):
+        from hardware.sim.workcell import HELD_HEIGHT, HELD_SLIP  # the same criterion as SimWorkcell.held()
+
+        self.lift_height, self.slip_tolerance = HELD_HEIGHT, HELD_SLIP
         self.sim = sim
         self.objects = list(objects)
         self.best_hold = {o.id: 0.0 for o in self.objects}
@@ -103,13 +104,13 @@ class _GraspJudge:
         now = self.sim.robot.now()
         T_tcp_base = np.linalg.inv(self.sim.tcp_pose())
         for obj in self.objects:
-            if self.sim.object_height(obj) < LIFT_HEIGHT:
+            if self.sim.object_height(obj) < self.lift_height:
                 self._hold_start.pop(obj.id, None)
                 continue
             self.lifted[obj.id] = True
             in_gripper = (T_tcp_base @ self.sim.object_pose(obj))[:3, 3]
             start = self._hold_start.get(obj.id)
-            if start is None or np.linalg.norm(in_gripper - start[1]) > SLIP_TOLERANCE:
+            if start is None or np.linalg.norm(in_gripper - start[1]) > self.slip_tolerance:
                 self._hold_start[obj.id] = start = (now, in_gripper)
             self.best_hold[obj.id] = max(self.best_hold[obj.id], now - start[0])
 
@@ -178,7 +179,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         held = max(judge.best_hold.values())
         grasped = [o for o in watched if judge.best_hold[o.id] == held][0]
         placed = bool(np.linalg.norm(sim.object_pose(grasped)[:2, 3] - drop) <= PLACE_RADIUS
-                      and sim.object_height(grasped) < LIFT_HEIGHT)
+                      and sim.object_height(grasped) < judge.lift_height)
         lifted = any(judge.lifted.values())
         success = bool(result["success"] and lifted and held >= HOLD_S and placed)
         if success:

@@ -14,10 +14,11 @@ from executive.behaviours.base import StageBehaviour, StageError
 from hardware.types import RGBDFrame
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
-from perception.lift import lift_grasp, pixels_for_distance
+from perception.lift import LiftParams, lift_grasp, pixels_for_distance
 from perception.types import Grasp2D, GraspPose, TargetMask
 
 REFERENCE_WIDTH_PX = 640  # image width the correction's pixel margin is given for
+LIFT_CLEARANCE_NOISE = 0.003  # m: depth noise of the support estimate near the table
 
 _INPUTS = {
     "frame": PortInformation(RGBDFrame),
@@ -41,7 +42,11 @@ class _PoseStage(StageBehaviour):
             self.start_work(self._pose, self._raw, self.get_input("frame"), self.get_input("mask"))
 
     def _lift(self, grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask) -> GraspPose:
-        return lift_grasp(grasp, frame, mask=mask.mask, max_opening=self.stack.robot.gripper.max_opening)
+        # A flat object's grasp goes no lower than the planner accepts (its table clearance plus the depth
+        # noise), so low toys are grasped near the table instead of being refused by the plan.
+        clearance = self.stack.planner.config.clearance_margin + LIFT_CLEARANCE_NOISE
+        return lift_grasp(grasp, frame, mask=mask.mask, max_opening=self.stack.robot.gripper.max_opening,
+                          params=LiftParams(min_clearance=clearance))
 
     def update(self) -> Status:
         if self._raw is None:

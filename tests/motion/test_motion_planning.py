@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from hardware.robot_description import load_description
 from hardware.types import JointTrajectory
 from motion.errors import PlanningError
 from motion.kinematics import flipped_grasp, tcp_from_grasp, top_down_grasp
@@ -100,7 +101,7 @@ def test_place_defaults_to_the_drop_zone_and_can_be_given(planner):
     T_grasp = top_down_grasp([0.0, -0.45, 0.025], 0.5)
     plan = planner.plan(planner.home, T_grasp, opening=0.08)
     assert np.allclose(planner.kinematics.fk(plan.q_place)[:3, 3], planner.config.place, atol=1e-5)
-    assert np.allclose(planner.config.place, [0.35, -0.30, 0.15])
+    assert np.allclose(planner.config.place, load_description().config["workcell"]["drop_zone"])
     custom = np.array([-0.30, -0.35, 0.12])
     plan = planner.plan(planner.home, T_grasp, opening=0.08, place=custom)
     assert np.allclose(planner.kinematics.fk(plan.q_place)[:3, 3], custom, atol=1e-5)
