@@ -20,6 +20,9 @@ SQUEEZE = 0.05  # rad beyond the stall angle, kept as target after closing
 STILL_SPEED = 0.02  # rad/s; fingers slower than this count as stopped
 STILL_STEPS = 12  # consecutive slow control steps before the fingers count as stopped
 MIN_MOTION_S = 0.1  # fingers are "moving" at least this long after a command (they start from rest)
+# A command is over after this long even if the fingers never come to rest (an object swinging in the grip
+# keeps them twitching); the full stroke at the closing speed takes about 1.4 s.
+MAX_MOTION_S = 2.0
 REACHED = 0.01  # rad from the target counts as arrived
 OPEN_TORQUE = 0.5  # N m; opening needs no force control
 TIP_TORQUE = 1.0  # N m; stiff enough that the tips follow their coupling
@@ -104,8 +107,9 @@ class SimGripper:
             speeds = np.array([s[1] for s in pybullet.getJointStates(self._body, self._fingers, physicsClientId=client)])
             arrived = np.all(np.abs(angles - self._targets) < REACHED)
             self._still_steps = self._still_steps + 1 if np.all(np.abs(speeds) < STILL_SPEED) else 0
-            started = (self._world.steps - self._command_step) * self._world.dt >= MIN_MOTION_S
-            if arrived or (started and self._still_steps >= STILL_STEPS):
+            elapsed = (self._world.steps - self._command_step) * self._world.dt
+            still = elapsed >= MIN_MOTION_S and self._still_steps >= STILL_STEPS
+            if arrived or still or elapsed >= MAX_MOTION_S:
                 self._moving = False
                 if self._closing:
                     self._targets = angles + SQUEEZE
