@@ -55,10 +55,12 @@ class LabelParams:
     friction: float = 0.5  # conservative: the sim's contact friction is 1.0
     margin: float = 0.01  # free travel added on each side of the contacts
     max_opening: float = 0.12  # the Jaco2's fingertip opening (jaco2.toml gripper.max_opening)
-    # Simulated trials of the first data set: pinches of thin parts (openings about 4 cm,
-    # contacts under 2.5 cm: tape walls, tails, legs) held 6 of 27 times, 8 cm openings 28 of 43.
-    min_contact_width: float = 0.025
-    max_contact_width: float = 0.095  # whole-ring tape grasps (the hull width Algorithm 1 gives) fit
+    # The shipped weights were trained on labels with these two bounds. Its trial checks: thin-part
+    # pinches (openings about 4 cm) held 6 of 27 times, 8 cm openings 28 of 43. A second data set with
+    # contacts in [0.025, 0.095] m held 35 of 60 trials, but the network trained on it matched its
+    # labels less well after correction (see perception/weights/grasp_net.json, "experiments").
+    min_contact_width: float = 0.008
+    max_contact_width: float = 0.075  # wider grasps close with barely bent fingers whose tips sit higher
     jaw_size: float = 0.02  # finger pad width across the grasp axis
     pad_thickness: float = 0.012  # finger depth along the grasp axis, behind the pad
     grip_depth: float = 0.025  # how far below the object's top the fingertips close, at most
