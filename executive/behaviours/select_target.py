@@ -11,9 +11,12 @@ from hardware.types import RGBDFrame
 from perception.detector import find_category
 from perception.errors import PerceptionError
 from perception.lift import pixels_for_distance
+from perception.preprocess import CropTransform
 from perception.segmentation import BoxPrompt, PointPrompt
 from perception.selection import select_grasps
 from perception.types import GraspMaps, TargetMask
+
+TARGET_CROP_MARGIN_PX = 8  # the target's outline needs context around it for the network's maps
 
 
 def search_points(centre: tuple[float, float], radius_px: float, width: int, height: int, step_px: float = 4.0):
@@ -71,7 +74,21 @@ class SelectTarget(StageBehaviour):
         else:
             box = find_category(self.stack.detector.detect(frame), instruction.category).box
             mask = self.stack.segment(frame, BoxPrompt(*box))
-        return mask, select_grasps(maps, mask, k=k)
+        return mask, select_grasps(self._maps_covering(frame, maps, mask), mask, k=k)
+
+    def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
+        """``maps`` when the network's view held the whole target, else the network again on a crop of the
+        same size centred on the target: the centred view covers only the middle of the workspace."""
+        crop = self.stack.grasp_net.default_crop(frame)
+        vs, us = np.nonzero(mask.mask)
+        rows, cols = crop.camera_slices
+        margin = TARGET_CROP_MARGIN_PX
+        if (us.min() - margin >= cols.start and us.max() + margin < cols.stop
+                and vs.min() - margin >= rows.start and vs.max() + margin < rows.stop):
+            return maps
+        region = (us.min() - margin, vs.min() - margin, us.max() + margin, vs.max() + margin)
+        target_crop = CropTransform.covering(region, (frame.height, frame.width), min_size=crop.size)
+        return self.stack.grasp_net.predict(frame, target_crop)
 
     def _clicked_target(self, instruction: Instruction, frame: RGBDFrame, last_seen: TargetMask | None) -> TargetMask:
         try:
