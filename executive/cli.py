@@ -8,6 +8,8 @@ import sys
 from executive.commands import COMMAND_MODULES
 from executive.errors import UserError
 from hardware.errors import HardwareError, SceneError
+from motion.errors import PlanningError
+from perception.errors import PerceptionError
 
 EXIT_USAGE = 2
 
@@ -39,7 +41,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_USAGE
     try:
         return int(args._run(args) or 0)
-    except (UserError, SceneError, HardwareError, FileNotFoundError) as exc:
+    except (UserError, SceneError, HardwareError, PerceptionError, PlanningError, FileNotFoundError) as exc:
         print(f"executive {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
