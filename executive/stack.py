@@ -123,25 +123,40 @@ def load_detector(weights: Path | None):
         return None, str(exc)
 
 
+def _libraries(weights: Path | None, detector_weights: Path | None, grasp_net=None, detector=None) -> dict:
+    """The perception and motion members of a stack, the same for every robot backend."""
+    if grasp_net is None:
+        grasp_net = load_grasp_net(weights)
+    detector_error = None
+    if detector is None:
+        detector, detector_error = load_detector(detector_weights)
+
+    from hardware.robot_description import load_description
+    from motion.planning import PickAndPlacePlanner
+    from perception.correction import CorrectionParams
+    from perception.detector import CATEGORIES
+    from perception.segmentation import segment
+    return dict(
+        grasp_net=grasp_net,
+        segment=segment,
+        detector=detector,
+        planner=PickAndPlacePlanner(),
+        correction_params=CorrectionParams(),
+        home=np.asarray(load_description().home, dtype=float),
+        categories=tuple(getattr(detector, "classes", None) or CATEGORIES),  # what this detector can find
+        detector_error=detector_error,
+    )
+
+
 def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack:
     """A stack on the pybullet workcell with the real perception and motion libraries.
 
     Pass already loaded ``grasp_net`` / ``detector`` to share them between stacks (tests).
     Without a detector, category instructions are rejected (reason ``detector_unavailable``).
     """
-    if grasp_net is None:
-        grasp_net = load_grasp_net(options.weights)
-    detector_error = None
-    if detector is None:
-        detector, detector_error = load_detector(options.detector_weights)
+    libraries = _libraries(options.weights, options.detector_weights, grasp_net, detector)
 
-    from hardware.robot_description import load_description
     from hardware.sim import SimWorkcell
-    from motion.planning import PickAndPlacePlanner
-    from perception.correction import CorrectionParams
-    from perception.detector import CATEGORIES
-    from perception.segmentation import segment
-    planner = PickAndPlacePlanner()
     sim = SimWorkcell(
         scene=options.scene,
         seed=options.seed,
@@ -150,18 +165,33 @@ def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack
         depth_noise=options.depth_noise,
         camera_size=options.camera_size,
     )
-    stack = Stack(
-        robot=sim.robot,
-        grasp_net=grasp_net,
-        segment=segment,
-        detector=detector,
-        planner=planner,
-        correction_params=CorrectionParams(),
-        home=np.asarray(load_description().home, dtype=float),
-        image_dir=options.image_dir,
-        categories=tuple(getattr(detector, "classes", None) or CATEGORIES),  # what this detector can find
-        sim=sim,
-        image_size=tuple(options.camera_size),
-        detector_error=detector_error,
-    )
-    return stack
+    return Stack(robot=sim.robot, image_dir=options.image_dir, sim=sim, image_size=tuple(options.camera_size), **libraries)
+
+
+@dataclass(frozen=True)
+class KinovaOptions:
+    """How to build a stack on the real Jaco2 (``executive run --backend kinova``)."""
+
+    rosbridge: str  # ws://HOST:PORT of rosbridge on the robot's ROS machine
+    calibration: Path  # hand-eye calibration file (T_base_camera), see docs/kinova.md
+    timeout: float = 5.0  # s to reach rosbridge and hear the driver, the action servers and the camera
+    weights: Path | None = None
+    detector_weights: Path | None = None
+    image_dir: Path | None = None
+
+
+def build_kinova_stack(options: KinovaOptions, grasp_net=None, detector=None) -> Stack:
+    """A stack on the real Jaco2 through kinova-ros over rosbridge (hardware.kinova), with the same libraries.
+
+    Connects first, so an unreachable bridge or a silent driver fails within the timeout (HardwareError)
+    before the networks load.
+    """
+    from hardware.kinova import connect
+
+    robot = connect(options.rosbridge, options.calibration, timeout=options.timeout)
+    try:
+        libraries = _libraries(options.weights, options.detector_weights, grasp_net, detector)
+    except BaseException:
+        robot.shutdown()
+        raise
+    return Stack(robot=robot, image_dir=options.image_dir, image_size=robot.camera.image_size, **libraries)

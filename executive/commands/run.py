@@ -1,5 +1,6 @@
-"""``executive run [TREE]``: run the grasp cycle of a tree file on the simulated arm, taking instructions
-from stdin (or TCP clients with ``--listen``) and writing JSON events to stdout (or ``--events FILE``).
+"""``executive run [TREE]``: run the grasp cycle of a tree file on the simulated arm (or, with ``--backend
+kinova``, a real Jaco2 over rosbridge, see docs/kinova.md), taking instructions from stdin (or TCP clients
+with ``--listen``) and writing JSON events to stdout (or ``--events FILE``).
 
 Instructions, one per line: ``click U V``, ``grasp CATEGORY``, ``cancel [ID]``,
 ``stop``, ``status``, ``quit`` (or the JSON forms, see executive.instructions).
@@ -17,7 +18,7 @@ from pathlib import Path
 from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED, DEFAULT_TICK_HZ
 
 NAME = "run"
-HELP = "run the grasp cycle of a tree file on the simulated Jaco2, instructions from stdin or TCP"
+HELP = "run the grasp cycle of a tree file on the simulated (or a real) Jaco2, instructions from stdin or TCP"
 
 
 def _positive(text: str) -> float:
@@ -49,7 +50,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.epilog = EPILOG
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
-    parser.add_argument("--backend", choices=("sim",), default="sim", help="robot backend (default: sim)")
+    parser.add_argument("--backend", choices=("sim", "kinova"), default="sim",
+                        help="robot backend: sim (pybullet) or kinova (a real Jaco2 through kinova-ros over rosbridge, "
+                             "see docs/kinova.md) (default: sim)")
+    parser.add_argument("--rosbridge", metavar="URL", help="kinova: rosbridge on the robot's ROS machine, e.g. ws://192.168.1.10:9090")
+    parser.add_argument("--calibration", type=Path, metavar="FILE",
+                        help="kinova: hand-eye calibration file with the camera pose T_base_camera (TOML, see docs/kinova.md)")
     parser.add_argument("--scene", default=DEFAULT_SCENE,
                         help="single | cluttered | stacked | a scene JSON file (default: the embedded scene "
                              "hardware/sim/default_scene.json)")
@@ -72,11 +78,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from executive.channels import TcpServer, parse_listen, start_stdin_reader
     from executive.errors import UserError
+
+    kinova = args.backend == "kinova"
+    if kinova and not args.rosbridge:
+        raise UserError("--backend kinova needs --rosbridge ws://HOST:PORT (rosbridge on the robot's ROS machine)")
+    if kinova and args.calibration is None:
+        raise UserError("--backend kinova needs --calibration FILE (the hand-eye calibration, see docs/kinova.md)")
+    from executive.channels import TcpServer, parse_listen, start_stdin_reader
     from executive.events import TextSink
     from executive.runner import Runner
-    from executive.stack import SimOptions, build_sim_stack
+    from executive.stack import KinovaOptions, SimOptions, build_kinova_stack, build_sim_stack
     from executive.tree_loading import TREE_FILE, load_tree
     from perception.errors import PerceptionError
 
@@ -84,13 +96,18 @@ def run(args: argparse.Namespace) -> int:
     listen = parse_listen(args.listen) if args.listen else None
     if args.weights is not None and not args.weights.is_file():
         raise UserError(f"--weights {args.weights}: no such file")
-    options = SimOptions(
-        scene=args.scene, seed=args.seed, gui=args.gui, realtime=args.realtime,
-        camera_size=tuple(args.camera_size), weights=args.weights, detector_weights=args.detector_weights,
-        image_dir=args.save_images,
-    )
     try:
-        stack = build_sim_stack(options)
+        if kinova:
+            stack = build_kinova_stack(KinovaOptions(
+                rosbridge=args.rosbridge, calibration=args.calibration, weights=args.weights,
+                detector_weights=args.detector_weights, image_dir=args.save_images,
+            ))
+        else:
+            stack = build_sim_stack(SimOptions(
+                scene=args.scene, seed=args.seed, gui=args.gui, realtime=args.realtime,
+                camera_size=tuple(args.camera_size), weights=args.weights, detector_weights=args.detector_weights,
+                image_dir=args.save_images,
+            ))
     except PerceptionError as exc:
         raise UserError(str(exc)) from None
     if stack.detector is None:
@@ -100,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
     stack.events.log_sinks.append(log)
     if args.events:  # the stdin user still sees its own acks and results
         stack.events.replies["stdin"] = stdout
-    runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not args.realtime)
+    # A real arm's clock is the wall clock: ticks must not wait for perception jobs.
+    runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not (args.realtime or kinova))
     previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     server = None
