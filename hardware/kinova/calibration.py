@@ -66,7 +66,7 @@ def load_calibration(path: str | Path) -> np.ndarray:
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise HardwareError("bad_calibration", f"{path}: no such calibration file (give --calibration FILE)") from None
+        raise HardwareError("bad_calibration", f"{path}: no such calibration file (its format: docs/kinova.md)") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise HardwareError("bad_calibration", f"{path}: cannot read the calibration file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
