@@ -78,7 +78,7 @@ class MotionStatus:
     state: MotionState
     elapsed: float = 0.0
     max_tracking_error: float = 0.0  # rad, largest |commanded - measured| so far
-    reason: str = ""
+    reason: str = ""  # "code" or "code: detail", e.g. "tracking_error: joint 2 blocked"
 
 
 @dataclass(frozen=True)

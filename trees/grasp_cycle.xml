@@ -8,7 +8,8 @@
     Perceive      -> re-perceive (camera gave no frame, network error)
     CorrectPose   -> the raw grasp when the correction is degenerate
     Plan (IK)     -> the next grasp candidate when the pose is unreachable
-    GraspVerify   -> open, retreat, then the attempt fails and is retried
+    GraspVerify   -> (holds the lifted object 2 s, the paper's criterion, then asks the gripper)
+                     open, retreat, then the attempt fails and is retried
   Failures that a retry cannot fix (a click on the table, a category that is
   not in view) end the cycle at once. Every failure's reason code is on the
   blackboard at /reason; the result reports it.
@@ -59,7 +60,7 @@
       <Execute name="Pick" plan="{plan}" phase="pick"/>
       <Execute name="Lift" plan="{plan}" phase="lift"/>
       <Fallback name="VerifyOrRelease" memory="true">
-        <GraspVerify name="GraspVerify" settle_s="0.3"/>
+        <GraspVerify name="GraspVerify" settle_s="2.0"/>
         <SuccessIsFailure name="ReleaseThenRetry">
           <Sequence name="Release" memory="true">
             <OpenGripper name="Drop"/>

@@ -56,7 +56,7 @@
       <Execute name="Pick" plan="{plan}" phase="pick"/>
       <Execute name="Lift" plan="{plan}" phase="lift"/>
       <Fallback name="VerifyOrRelease" memory="true">
-        <GraspVerify name="GraspVerify" settle_s="0.3"/>
+        <GraspVerify name="GraspVerify" settle_s="2.0"/>
         <SuccessIsFailure name="ReleaseThenRetry">
           <Sequence name="Release" memory="true">
             <OpenGripper name="Drop"/>

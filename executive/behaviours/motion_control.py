@@ -36,7 +36,8 @@ class TrajectoryRun:
             return Status.SUCCESS, ""
         if state.state in (MotionState.FAULT, MotionState.STOPPED, MotionState.IDLE):
             self.active = False
-            return Status.FAILURE, state.reason or f"motion_{state.state.value}"
+            # adapters report "code: detail"; the tree's recover_on / give_up_on lists match the code
+            return Status.FAILURE, state.reason.split(":", 1)[0].strip() or f"motion_{state.state.value}"
         if self.robot.now() > self._deadline:
             self.halt()
             return Status.FAILURE, "motion_timeout"
