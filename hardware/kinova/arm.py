@@ -31,11 +31,11 @@ from hardware.kinova.bridge import Bridge
 from hardware.kinova.driver import DriverNode
 from hardware.kinova.units import radians_from_degrees, ros_duration
 from hardware.robot_description import RobotDescription, load_description
+from hardware.trajectory_check import checked_trajectory, refuse
 from hardware.types import JointLimits, JointTrajectory, MotionState, MotionStatus
 
 START_TOLERANCE = 0.10  # rad; a trajectory must start this close to the measured position
 VELOCITY_TOLERANCE = 1.02  # samples may imply 2 % above the joint speed limit (rounding in the planner's chords)
-LIMIT_EPS = 1e-9
 STATE_MAX_AGE_S = 1.0  # the driver publishes joint angles at 10 Hz; a second of silence means it is gone
 ACCEPT_TIMEOUT_S = 3.0  # the action server accepts within milliseconds; it also reports status every 0.2 s
 OVERRUN_FACTOR, OVERRUN_MARGIN_S = 2.0, 4.0  # kinova-ros aborts at 2 x duration + 3 s; give up just after it
@@ -126,48 +126,16 @@ class KinovaArm:
             return self._measured.copy()
 
     # -- validation ---------------------------------------------------------------------------------
-    def _refuse(self, reason: str, message: str):
-        raise HardwareError(reason, f"trajectory refused: {message}")
-
     def validated(self, trajectory: JointTrajectory, measured: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(times, positions, velocities) of a trajectory that passed every check; HardwareError otherwise."""
-        dof = len(self.joint_names)
-        names = tuple(trajectory.joint_names)
-        if names != self.joint_names:
-            self._refuse("bad_trajectory", f"joint names {list(names)} do not match the arm's {list(self.joint_names)} (same order)")
-        times = np.asarray(trajectory.times, dtype=float)
-        positions = np.asarray(trajectory.positions, dtype=float)
-        if times.ndim != 1 or len(times) < 2:
-            self._refuse("bad_trajectory", "times must be a 1-D array of at least two samples (s)")
-        if positions.shape != (len(times), dof):
-            self._refuse("bad_trajectory", f"positions have shape {positions.shape}, expected ({len(times)}, {dof}) (one row per time)")
-        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
-            self._refuse("bad_trajectory", "times or positions contain NaN or infinity")
-        if abs(times[0]) > LIMIT_EPS or np.any(np.diff(times) <= 0.0):
-            self._refuse("bad_trajectory", "times must start at 0 and increase strictly")
-        if trajectory.velocities is not None:
-            velocities = np.asarray(trajectory.velocities, dtype=float)
-            if velocities.shape != positions.shape or not np.all(np.isfinite(velocities)):
-                self._refuse("bad_trajectory", f"velocities must be finite with shape {positions.shape}")
-        else:
+        times, positions, velocities = checked_trajectory(trajectory, self.joint_names, self.limits, VELOCITY_TOLERANCE,
+                                                          min_samples=2)
+        if velocities is None:
             velocities = np.gradient(positions, times, axis=0)
-        lower, upper = self.limits.lower, self.limits.upper
-        outside = (positions < lower - LIMIT_EPS) | (positions > upper + LIMIT_EPS)
-        if np.any(outside):
-            i, j = np.argwhere(outside)[0]
-            self._refuse("joint_limits", f"{self.joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
-                                         f"is outside its limits [{lower[j]:.4f}, {upper[j]:.4f}] rad")
-        chords = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
-        speed = np.maximum(np.vstack([chords, np.zeros((1, dof))]), np.abs(velocities))
-        too_fast = speed > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
-        if np.any(too_fast):
-            i, j = np.argwhere(too_fast)[0]
-            self._refuse("velocity_limits", f"{self.joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
-                                            f"its limit is {self.limits.velocity[j]:.3f} rad/s")
         offset = np.abs(positions[0] - measured)
         if np.any(offset > START_TOLERANCE):
             j = int(np.argmax(offset))
-            self._refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
+            refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
                                            f"(tolerance {START_TOLERANCE} rad): plan from arm.joint_positions()")
         return times, positions, velocities
 

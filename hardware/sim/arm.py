@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pybullet
 
-from hardware.errors import HardwareError
+from hardware.trajectory_check import checked_trajectory, refuse
 from hardware.types import JointLimits, JointTrajectory, MotionState, MotionStatus
 
 START_TOLERANCE = 0.15  # rad; a trajectory must start this close to the measured position
@@ -22,7 +22,6 @@ VELOCITY_TOLERANCE = 1.10  # samples may imply up to 10 % above the joint speed 
 FAULT_TRACKING_ERROR = 0.05  # rad; free motion tracks within ~0.005 rad, more means the arm is blocked (collision)
 POSITION_GAIN = 0.3
 VELOCITY_GAIN = 1.0
-LIMIT_EPS = 1e-9
 
 
 class SimArm:
@@ -58,54 +57,16 @@ class SimArm:
         states = pybullet.getJointStates(self._body, self._joints, physicsClientId=self._world.client)
         return np.array([s[0] for s in states])
 
-    def _refuse(self, reason: str, message: str):
-        raise HardwareError(reason, f"trajectory refused: {message}")
-
     def _validated(self, trajectory: JointTrajectory) -> tuple[np.ndarray, np.ndarray]:
         """The trajectory's positions (continuous joints unwrapped onto the measured angles) and velocities."""
-        dof = len(self.joint_names)
-        names = tuple(trajectory.joint_names)
-        if len(names) != dof:
-            self._refuse("bad_trajectory", f"{len(names)} joint names given, the arm has {dof}: {', '.join(self.joint_names)}")
-        if names != self.joint_names:
-            self._refuse("bad_trajectory", f"joint names {list(names)} do not match the arm's {list(self.joint_names)} (same order)")
-        times = np.asarray(trajectory.times, dtype=float)
-        positions = np.asarray(trajectory.positions, dtype=float)
-        if times.ndim != 1 or len(times) < 1:
-            self._refuse("bad_trajectory", "times must be a non-empty 1-D array of seconds")
-        if positions.shape != (len(times), dof):
-            self._refuse("bad_trajectory", f"positions have shape {positions.shape}, expected ({len(times)}, {dof}) (one row per time)")
-        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
-            self._refuse("bad_trajectory", "times or positions contain NaN or infinity")
-        if abs(times[0]) > LIMIT_EPS or np.any(np.diff(times) <= 0.0):
-            self._refuse("bad_trajectory", "times must start at 0 and increase strictly")
-        velocities = None
-        if trajectory.velocities is not None:
-            velocities = np.asarray(trajectory.velocities, dtype=float)
-            if velocities.shape != positions.shape or not np.all(np.isfinite(velocities)):
-                self._refuse("bad_trajectory", f"velocities must be finite with shape {positions.shape}")
-        lower, upper = self.limits.lower, self.limits.upper
-        below, above = positions < lower - LIMIT_EPS, positions > upper + LIMIT_EPS
-        if np.any(below | above):
-            i, j = np.argwhere(below | above)[0]
-            self._refuse("joint_limits", f"{self.joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
-                                         f"is outside its limits [{lower[j]:.4f}, {upper[j]:.4f}] rad")
-        if len(times) > 1:
-            speed = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
-            if velocities is not None:
-                speed = np.maximum(speed, np.abs(velocities[1:]))
-            too_fast = speed > self.limits.velocity * VELOCITY_TOLERANCE + 1e-6
-            if np.any(too_fast):
-                i, j = np.argwhere(too_fast)[0]
-                self._refuse("velocity_limits", f"{self.joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
-                                                f"its limit is {self.limits.velocity[j]:.3f} rad/s")
+        times, positions, velocities = checked_trajectory(trajectory, self.joint_names, self.limits, VELOCITY_TOLERANCE)
         measured = self.joint_positions()
         turns = np.where(self._continuous, np.round((measured - positions[0]) / (2.0 * math.pi)), 0.0)
         positions = positions + turns * 2.0 * math.pi
         offset = np.abs(positions[0] - measured)
         if np.any(offset > START_TOLERANCE):
             j = int(np.argmax(offset))
-            self._refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
+            refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
                                            f"(tolerance {START_TOLERANCE} rad): plan from arm.joint_positions()")
         if velocities is None:
             velocities = np.gradient(positions, times, axis=0) if len(times) > 1 else np.zeros_like(positions)
