@@ -177,19 +177,13 @@ class KinovaArm:
             return
         now = time.monotonic()
         if self._goal_message is not None:
-            try:
-                ready, problem = self._driver.ready()
-                if ready:
-                    self._goal = self._action.send_goal(self._goal_message)
-                    self._goal_message = None
-            except HardwareError as exc:
-                self._fault(f"{exc.reason}: {exc}")
-                return
+            goal, problem = self._driver.send_when_ready(self._action, self._goal_message)
             if problem:
                 self._fault(problem)
                 return
-            if self._goal is None:
+            if goal is None:
                 return
+            self._goal, self._goal_message = goal, None
         goal, duration = self._goal, self._trajectory.duration
         if goal.state == SUCCEEDED:
             # Succeeded once a measurement newer than the result came: a plan from joint_positions() then starts right.

@@ -42,6 +42,17 @@ class DriverNode:
         except HardwareError:
             pass  # the connection is down: the goal cancel / reconnect logic of the arm takes over
 
+    def send_when_ready(self, action, message: dict):
+        """(goal handle, "") once ``message`` is sent on ``action``; (None, "") while ``in/start`` is in flight;
+        (None, "code: detail") when the driver or the connection fails."""
+        try:
+            ready, problem = self.ready()
+            if ready:
+                return action.send_goal(message), ""
+        except HardwareError as exc:
+            return None, f"{exc.reason}: {exc}"
+        return None, problem
+
     def ready(self) -> tuple[bool, str]:
         """(True, "") when commands may be sent now; (False, "") while ``in/start`` is in flight; (False, reason) on failure.
 

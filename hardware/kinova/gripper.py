@@ -106,19 +106,13 @@ class KinovaGripper:
             return
         now = time.monotonic()
         if self._pending_goal is not None:
-            try:
-                ready, problem = self._driver.ready()
-                if ready:
-                    self._goal = self._action.send_goal(self._pending_goal)
-                    self._pending_goal = None
-            except HardwareError as exc:
-                self._finish(f"{exc.reason}: {exc}")
-                return
+            goal, problem = self._driver.send_when_ready(self._action, self._pending_goal)
             if problem:
                 self._finish(problem)
                 return
-            if self._goal is None:
+            if goal is None:
                 return
+            self._goal, self._pending_goal = goal, None
         goal = self._goal
         if goal.state in (SUCCEEDED, PREEMPTED):  # reached, or stalled (on an object)
             if self._measured_at > goal.ended_at:  # the positions read now are those the goal ended at
