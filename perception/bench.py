@@ -95,6 +95,7 @@ def _sim_frames(frames: int, seed: int):
     the target cycling over its objects; None when hardware.sim is not available."""
     try:
         from hardware.sim import DEFAULT_SCENE_FILE, SimWorkcell
+        from hardware.sim.export import click_pixel
     except ImportError:
         return None
     out = []
@@ -104,11 +105,7 @@ def _sim_frames(frames: int, seed: int):
             target = cell.objects[i % len(cell.objects)]
             frame = cell.robot.camera.capture()
             mask = ids == target.id
-            rows, cols = np.nonzero(mask)
-            click = (int(np.median(cols)), int(np.median(rows)))
-            if not mask[click[1], click[0]]:
-                click = (int(cols[len(cols) // 2]), int(rows[len(rows) // 2]))
-            out.append((frame, mask, click, target.category))
+            out.append((frame, mask, click_pixel(mask), target.category))
             cell.robot.advance(1.0 / 30)
     return out
 
