@@ -6,16 +6,21 @@
 - Position: the centre back-projected at that depth (the object's top at the
   grasp) and lowered by the grasp depth: ``depth_fraction`` (0.5) of the
   object's height, at most ``max_grasp_depth`` (fingers are short) and never
-  closer than ``min_clearance`` to the surface the object stands on. The
-  height is the top's height above that surface: the median height of the
-  valid pixels in a ring just outside the mask, or the table plane z = 0 of the
-  base frame when there is no mask or too few ring pixels.
+  closer than ``min_clearance`` to the surface under the fingers. That
+  surface is the highest one either finger sweeps over as it descends at the
+  opening and closes onto the object (a strip along the grasp axis, one finger
+  wide, outside the mask): for an object lying on another one it is the lower
+  object's top, not the table, so the fingers do not jam into it. Without
+  enough valid pixels there it is the median height of a ring just outside the
+  mask, or the table plane z = 0 of the base frame when there is no mask.
 - Orientation: z axis = approach, straight down (base -z); x axis = closing
   direction = the image grasp axis back-projected at the object's depth and
   projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
   gripper is symmetric under a half turn, and this keeps the wrist's turn small).
 - Opening: the grasp width in pixels as a distance in metres at that depth,
   clipped to ``max_opening``.
+- Target centre: the mask's centroid back-projected at that depth (for placing
+  the object by its centre).
 """
 from __future__ import annotations
 
@@ -42,6 +47,10 @@ class LiftParams:
     ring_inner_px: int = 4
     ring_outer_px: int = 14
     min_ring_pixels: int = 20
+    finger_width: float = 0.02  # m across the grasp axis (Jaco2 finger)
+    finger_thickness: float = 0.012  # m along the axis, beyond the opening
+    finger_percentile: float = 80.0  # of the heights under one finger: its highest surface, robust to depth noise
+    min_finger_pixels: int = 15
 
 
 def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
@@ -119,6 +128,39 @@ def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParam
     return float(np.median(points[:, 2]))
 
 
+def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, opening_px: float,
+                  z_cam: float, params: LiftParams) -> float | None:
+    """Base-frame z of the highest surface under either finger's sweep, or None with too few valid pixels.
+
+    Each finger's strip runs along the grasp axis from the centre to the
+    opening plus the finger's thickness, one finger wide, with the (slightly
+    grown) mask left out: the object itself is what the fingers close on.
+    """
+    px_per_m = 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam
+    reach = opening_px / 2 + params.finger_thickness * px_per_m
+    half_width = params.finger_width * px_per_m / 2
+    h, w = frame.depth.shape
+    axis = np.array([math.cos(angle), math.sin(angle)])
+    normal = np.array([-axis[1], axis[0]])
+    c = np.asarray(center, dtype=np.float64)
+    outside = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) == 0
+    floors = []
+    for sign in (-1.0, 1.0):
+        tip = c + sign * axis * reach
+        strip = np.array([c - normal * half_width, tip - normal * half_width,
+                          tip + normal * half_width, c + normal * half_width])
+        region = np.zeros((h, w), np.uint8)
+        cv2.fillConvexPoly(region, np.round(strip * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+        d = frame.depth
+        under = (region > 0) & np.isfinite(d) & (d > 0) & outside
+        if under.sum() < params.min_finger_pixels:
+            continue
+        rv, ru = np.nonzero(under)
+        z = back_project(frame, ru, rv, d[rv, ru])[:, 2]
+        floors.append(float(np.percentile(z, params.finger_percentile)))
+    return max(floors) if floors else None
+
+
 def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray | None = None,
                max_opening: float = 0.12, params: LiftParams = LiftParams()) -> GraspPose:
     """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
@@ -147,7 +189,10 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     z_axis = np.array([0.0, 0.0, -1.0])
     y_axis = np.cross(z_axis, x_axis)
 
-    support = _support_height(frame, m, params)
+    opening_px = min(grasp.width, max_opening * 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam)
+    # Without a mask the strips would hold the object itself.
+    floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
+    support = floor if floor is not None else _support_height(frame, m, params)
     height = max(0.0, float(top[2]) - support)
     below_top = min(params.depth_fraction * height, params.max_grasp_depth)
     z_grasp = max(float(top[2]) - below_top, support + params.min_clearance)
@@ -155,4 +200,8 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2] = x_axis, y_axis, z_axis
     T[:3, 3] = [top[0], top[1], z_grasp]
-    return GraspPose(T, float(min(max(opening, 0.0), max_opening)))
+    target_center = None
+    if m is not None and m.any():
+        vs, us = np.nonzero(m)
+        target_center = back_project(frame, us.mean(), vs.mean(), z_cam)
+    return GraspPose(T, float(min(max(opening, 0.0), max_opening)), target_center)

@@ -46,10 +46,14 @@ class GraspPose:
     T_base_grasp: 4x4 pose of the tool centre point at the grasp: z axis of the
     pose is the approach direction (pointing down), x axis the closing direction
     of the fingers; position in metres. opening: jaw opening before closing, m.
+    target_center: base-frame position of the target's centre (its mask's
+    centroid), None without a mask; the place step puts this point, not the
+    tool, over the drop zone, so a long object grasped at one end still lands in it.
     """
 
     T_base_grasp: np.ndarray
     opening: float
+    target_center: np.ndarray | None = None
 
     @property
     def position(self) -> np.ndarray:

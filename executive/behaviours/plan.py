@@ -20,7 +20,12 @@ class Plan(StageBehaviour):
     def initialise(self) -> None:
         pose = self.get_input("grasp_pose")
         q_start = self.stack.robot.arm.joint_positions()
-        self.start_work(self.stack.planner.plan, q_start, pose.T_base_grasp, pose.opening)
+        place = None
+        if pose.target_center is not None:
+            # The tool keeps its yaw from grasp to place, so the object's centre stays at this offset from it.
+            place = self.stack.planner.config.place.copy()
+            place[:2] -= pose.target_center[:2] - pose.position[:2]
+        self.start_work(self.stack.planner.plan, q_start, pose.T_base_grasp, pose.opening, place)
 
     def update(self) -> Status:
         if not self.work_done():

@@ -86,3 +86,22 @@ def test_pixels_for_distance_matches_the_camera_scale(scene):
     with pytest.raises(PerceptionError) as info:
         lift_grasp(Grasp2D((-5.0, v), 0.0, 40.0, 0.9), frame)
     assert info.value.reason == "bad_grasp"
+
+
+def test_an_object_lying_on_another_is_grasped_above_the_lower_one_and_placed_by_its_centre():
+    """The stacked scene where the table-based support sent the fingers 1 cm into the box underneath."""
+    import pybullet
+
+    from hardware.sim import SimWorkcell, build_scene_spec
+
+    with SimWorkcell(build_scene_spec("stacked", 201000, category="crocodile"), seed=201000) as cell:
+        frame = cell.robot.camera.capture()
+        top = next(o for o in cell.objects if o.category == "crocodile")
+        below = next(o for o in cell.objects if o.category == "box")
+        mask = cell.segmentation() == top.id
+        vs, us = np.nonzero(mask)
+        (lo_top, hi_top), (_, hi_below) = (pybullet.getAABB(o.body_id, -1, physicsClientId=cell.client) for o in (top, below))
+        assert lo_top[2] > 0.03  # the crocodile does lie on the box
+        pose = lift_grasp(Grasp2D((float(us.mean()), float(vs.mean())), math.pi / 2, 55.0, 0.9), frame, mask)
+    assert hi_below[2] < pose.position[2] < hi_top[2]
+    np.testing.assert_allclose(pose.target_center[:2], [(lo_top[0] + hi_top[0]) / 2, (lo_top[1] + hi_top[1]) / 2], atol=0.02)
