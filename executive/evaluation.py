@@ -149,7 +149,9 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         sim = stack.sim
         candidates = [o for o in sim.objects if o.category == spec.category]
         if spec.mode == "click":
-            target = candidates[0]
+            # The object the scene was drawn for: in a stacked scene the one on top, not another of its
+            # category that may lie under it.
+            target = sim.objects[scene.target] if scene.target is not None else candidates[0]
             visible = sim.visible_pixels(target)
             if len(visible) == 0:
                 return _unjudged(spec, "target_hidden", {})

@@ -92,6 +92,9 @@ class SceneSpec:
     seed: int
     objects: tuple[ObjectSpec, ...]
     base_dir: Path | None = field(default=None, compare=False)  # where relative file references are resolved
+    # Index of the object drawn for build_scene_spec's ``category`` (in a stacked scene: one lying on
+    # another object), None otherwise; the evaluation's click target. Not part of scene files.
+    target: int | None = field(default=None, compare=False)
 
     def to_json(self) -> dict:
         return {"name": self.name, "seed": self.seed, "objects": [o.to_json() for o in self.objects]}
@@ -124,6 +127,7 @@ class _Sampler:
     def __init__(self, name: str, seed: int, attempt: int, category: str | None = None):
         self.rng = np.random.default_rng([seed, attempt, SCENE_NAMES.index(name)])
         self.required_category = category  # the first freely drawn object gets it (a stacked scene's first top object)
+        self.target: int | None = None  # index of that object
         cfg = load_description().config["workcell"]
         self.centre = np.array(cfg["workspace_centre"], dtype=float)
         self.half_size = np.array(cfg["scene_area_size"], dtype=float) / 2.0
@@ -139,6 +143,7 @@ class _Sampler:
         yaw = float(self.rng.uniform(-math.pi, math.pi))
         if categories is CATEGORIES and self.required_category is not None:
             categories, self.required_category = (self.required_category,), None
+            self.target = len(self.specs)  # add() appends the spec drawn here
         elif categories is CATEGORIES and self.rng.random() < SHAPE_PROBABILITY:
             index = int(self.rng.integers(RANDOM_SHAPE_COUNT))
             target_extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
@@ -311,7 +316,7 @@ def build_scene_spec(name: str, seed: int, category: str | None = None) -> Scene
         sampler = _Sampler(name, int(seed), attempt, category)
         try:
             if _draw(name, sampler):
-                return SceneSpec(name, int(seed), sampler.resting_specs())
+                return SceneSpec(name, int(seed), sampler.resting_specs(), target=sampler.target)
         finally:
             sampler.world.close()
     raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in {MAX_ATTEMPTS} attempts: try another seed")

@@ -121,3 +121,12 @@ def test_scene_with_a_required_category_holds_it_in_every_scene_type():
     assert build_scene_spec("cluttered", 11, category="lemon") == build_scene_spec("cluttered", 11, category="lemon")
     with pytest.raises(SceneError, match="known categories"):
         build_scene_spec("single", 0, category="spaceship")
+
+
+def test_a_scene_drawn_for_a_category_names_its_target_and_a_stacked_target_lies_on_another_object():
+    for seed in range(3):
+        stacked = build_scene_spec("stacked", 209000 + seed, category="box")  # boxes are also stack bases
+        assert stacked.objects[stacked.target].category == "box"
+        with SimWorkcell(stacked, depth_noise=False, camera_size=(64, 48)) as cell:
+            assert cell.object_height(cell.objects[stacked.target]) > 0.01
+    assert build_scene_spec("cluttered", 3).target is None
