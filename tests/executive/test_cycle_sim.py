@@ -44,7 +44,11 @@ def test_click_cycle_stage_order_and_blackboard(make_harness):
     assert isinstance(pose, GraspPose) and pose.T_base_grasp[2, 2] < -0.9  # top-down approach
     assert after["CorrectPose"]["/Attempt/raw_grasp"] == candidates[0]
     assert "/Attempt/plan" not in after["CorrectPose"]
-    assert isinstance(after["Plan"]["/Attempt/plan"], PickPlacePlan)
+    plan = after["Plan"]["/Attempt/plan"]
+    assert isinstance(plan, PickPlacePlan)
+    # The place pose puts the object's centre, not the tool, over the drop zone.
+    placed_centre = plan.T_base_place[:2, 3] + (pose.target_center - pose.position)[:2]
+    np.testing.assert_allclose(placed_centre, h.stack.planner.config.place[:2], atol=1e-6)
     assert after["Place"]["/reason"] == ""
     # The result carries both grasps in pixels and the base frame, and per-stage timings.
     assert result["raw_grasp"]["pixels"]["u"] == pytest.approx(candidates[0].center[0])
