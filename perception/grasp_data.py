@@ -46,6 +46,8 @@ import cv2
 import numpy as np
 
 from perception.errors import PerceptionError
+from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp
+from perception.types import Grasp2D
 
 
 @dataclass(frozen=True)
@@ -118,13 +120,6 @@ def pixel_ray_depth_at_height(u: float, v: float, height: float, K: np.ndarray, 
     if abs(ray_base[2]) < 1e-9:
         raise PerceptionError("bad_camera", "grasp labels need a camera that looks down at the table")
     return float((height - T_base_camera[2, 3]) / ray_base[2])
-
-
-def pixel_to_base(u: float, v: float, height: float, K: np.ndarray, T_base_camera: np.ndarray) -> np.ndarray:
-    """Point (base frame) on the plane z = height seen at pixel (u, v)."""
-    s = pixel_ray_depth_at_height(u, v, height, K, T_base_camera)
-    p_cam = np.array([(u - K[0, 2]) / K[0, 0] * s, (v - K[1, 2]) / K[1, 1] * s, s])
-    return T_base_camera[:3, :3] @ p_cam + T_base_camera[:3, 3]
 
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray, outside):
@@ -665,23 +660,6 @@ def _jsonable(value):
 
 # ---------------------------------------------------------------- trial checks
 
-MIN_TCP_HEIGHT = 0.012  # m: lower and the fingertips jam into the table (shared/reference/sim-gripper.md)
-
-
-def grasp_pose_from_label(label: GraspLabel, K: np.ndarray, T_base_camera: np.ndarray) -> np.ndarray:
-    """T_base_grasp (z = approach straight down, x = closing direction, origin = TCP at the grip height) of a label."""
-    height = max(label.grip_height, MIN_TCP_HEIGHT)
-    p = pixel_to_base(label.u, label.v, height, K, T_base_camera)
-    q = pixel_to_base(label.u + math.cos(label.angle), label.v + math.sin(label.angle), height, K, T_base_camera)
-    x = q - p
-    x[2] = 0.0
-    x /= np.linalg.norm(x)
-    z = np.array([0.0, 0.0, -1.0])
-    T = np.eye(4)
-    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, p
-    return T
-
-
 def _run_steps(robot, steps, timeout_margin: float = 2.0) -> None:
     """Execute plan steps on a robot in lockstep with its clock (arm trajectories and gripper commands)."""
     from hardware.types import MotionState
@@ -709,9 +687,12 @@ def _run_steps(robot, steps, timeout_margin: float = 2.0) -> None:
 def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=print, progress=None) -> dict:
     """Try ``n_trials`` labels, sampled uniformly over the labelled objects of all splits, in the simulation.
 
-    Each trial rebuilds the image's scene, plans the pick with the motion
-    planner (pre-grasp, approach, close, lift), runs it on the simulated arm and
-    asks ``SimWorkcell.held`` (lifted >= 10 cm, held 2 s without slipping).
+    Each trial rebuilds the image's scene, lifts the label's image grasp to a
+    GraspPose with the executive's rule (perception.lift on the camera frame and
+    the object's true mask: grasp height over the surface under the fingers),
+    plans the pick with the motion planner (pre-grasp, approach, close, lift),
+    runs it on the simulated arm and asks ``SimWorkcell.held`` (lifted >= 10 cm,
+    held 2 s without slipping). The label's opening is the jaw opening.
     Labels the planner cannot reach (IK, joint limits, table clearance) are
     counted apart: they say nothing about the label. The result is stored in
     the manifest under "trials".
@@ -740,10 +721,13 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
                  "label": asdict(label)}
         with SimWorkcell(spec, seed=int(image.scene["seed"]), depth_noise=True) as sim:
             robot = sim.robot
+            grasp = Grasp2D((label.u, label.v), label.angle, label.opening_px, 1.0)
             try:
-                plan = planner.plan(robot.arm.joint_positions(), grasp_pose_from_label(label, image.K, image.T_base_camera),
-                                    min(label.opening_m, planner.config.max_opening))
-            except PlanningError as exc:
+                pose = lift_grasp(grasp, robot.camera.capture(), sim.segmentation() == index,
+                                  max_opening=planner.config.max_opening,
+                                  params=LiftParams(min_clearance=planner.config.clearance_margin + SUPPORT_NOISE))
+                plan = planner.plan(robot.arm.joint_positions(), pose.T_base_grasp, pose.opening)
+            except (PlanningError, PerceptionError) as exc:
                 entry.update(outcome="not_reachable", reason=exc.reason)
             else:
                 _run_steps(robot, plan.phase("pick") + plan.phase("lift"))
@@ -761,6 +745,7 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
         "not_reachable": len(results) - len(executed),
         "seed": seed,
         "criterion": "SimWorkcell.held: lifted >= 0.10 m and held 2 s without slipping, after the planner's pick and lift",
+        "execution": "the label's image grasp lifted by perception.lift (the executive's grasp height rule), the label's opening",
         "trials": results,
     }
     manifest_file = manifest_path(data_dir)

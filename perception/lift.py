@@ -35,6 +35,9 @@ from perception.errors import PerceptionError
 from perception.types import Grasp2D, GraspPose, TargetMask
 
 
+SUPPORT_NOISE = 0.003  # m: depth noise of the support estimate near the table (add it to a clearance)
+
+
 @dataclass(frozen=True)
 class LiftParams:
     """Grasp depth and depth-sampling parameters (metres, pixels)."""

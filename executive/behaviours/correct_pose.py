@@ -14,11 +14,10 @@ from executive.behaviours.base import StageBehaviour, StageError
 from hardware.types import RGBDFrame
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
-from perception.lift import LiftParams, lift_grasp, pixels_for_distance
+from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp, pixels_for_distance
 from perception.types import Grasp2D, GraspPose, TargetMask
 
 REFERENCE_WIDTH_PX = 640  # image width the correction's pixel margin is given for
-LIFT_CLEARANCE_NOISE = 0.003  # m: depth noise of the support estimate near the table
 
 _INPUTS = {
     "frame": PortInformation(RGBDFrame),
@@ -44,7 +43,7 @@ class _PoseStage(StageBehaviour):
     def _lift(self, grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask) -> GraspPose:
         # A flat object's grasp goes no lower than the planner accepts (its table clearance plus the depth
         # noise), so low toys are grasped near the table instead of being refused by the plan.
-        clearance = self.stack.planner.config.clearance_margin + LIFT_CLEARANCE_NOISE
+        clearance = self.stack.planner.config.clearance_margin + SUPPORT_NOISE
         return lift_grasp(grasp, frame, mask=mask.mask, max_opening=self.stack.robot.gripper.max_opening,
                           params=LiftParams(min_clearance=clearance))
 

@@ -178,3 +178,18 @@ def test_generator_is_deterministic(tmp_path):
     for rgb in list_images(tmp_path / "a", "train"):
         assert not any(o.held_out for o in read_labelled_image(rgb).objects)
     assert any(o.held_out for o in read_labelled_image(list_images(tmp_path / "a", "test")[0]).objects)
+
+
+def test_trial_check_executes_sampled_labels_in_the_simulation_and_records_them(tmp_path):
+    import json
+    import shutil
+
+    from perception.grasp_data import manifest_path, trial_check_labels
+
+    data = tmp_path / "data"
+    shutil.copytree(FIXTURES, data)
+    summary = trial_check_labels(data, 4, seed=0, log=lambda line: None)
+    assert summary["sampled"] == 4 and summary["executed"] + summary["not_reachable"] == 4
+    assert {t["outcome"] for t in summary["trials"]} <= {"held", "dropped", "not_reachable"}
+    assert summary["held"] >= 1  # the labels are grasps the simulated gripper can actually hold
+    assert json.loads(manifest_path(data).read_text())["trials"]["held"] == summary["held"]
