@@ -13,6 +13,9 @@
   object's top, not the table, so the fingers do not jam into it. Without
   enough valid pixels there it is the median height of a ring just outside the
   mask, or the table plane z = 0 of the base frame when there is no mask.
+  When that surface is less than ``min_finger_depth`` below the object's top
+  (a finger would land on a taller neighbour), the grasp is refused with
+  reason ``fingers_blocked``, so the tree tries another grasp.
 - Orientation: z axis = approach, straight down (base -z); x axis = closing
   direction = the image grasp axis back-projected at the object's depth and
   projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
@@ -54,6 +57,7 @@ class LiftParams:
     finger_thickness: float = 0.012  # m along the axis, beyond the opening
     finger_percentile: float = 80.0  # of the heights under one finger: its highest surface, robust to depth noise
     min_finger_pixels: int = 15
+    min_finger_depth: float = 0.01  # m below the object's top the fingers must reach to grip it
 
 
 def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
@@ -195,6 +199,9 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     opening_px = min(grasp.width, max_opening * 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam)
     # Without a mask the strips would hold the object itself.
     floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
+    if floor is not None and floor > float(top[2]) - params.min_finger_depth:
+        raise PerceptionError("fingers_blocked", f"a finger would land on something {100 * floor:.1f} cm high beside "
+                                                 f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
     support = floor if floor is not None else _support_height(frame, m, params)
     height = max(0.0, float(top[2]) - support)
     below_top = min(params.depth_fraction * height, params.max_grasp_depth)

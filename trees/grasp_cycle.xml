@@ -7,7 +7,7 @@
   its matching recovery:
     Perceive      -> re-perceive (camera gave no frame, network error)
     CorrectPose   -> the raw grasp when the correction is degenerate
-    Plan (IK)     -> the next grasp candidate when the pose is unreachable
+    Plan (IK)     -> the next grasp candidate when the pose is unreachable or a finger would land on a neighbour
     GraspVerify   -> (holds the lifted object 2 s, the paper's criterion, then asks the gripper)
                      open, retreat, then the attempt fails and is retried
   Failures that a retry cannot fix (a click on the table, a category that is
@@ -45,7 +45,7 @@
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
                     mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}"/>
       <RecoveryNode name="PlanOrNextCandidate" retries="4"
-                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth">
+                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked">
         <Sequence name="PoseAndPlan" memory="true">
           <Fallback name="CorrectOrRaw" memory="true">
             <CorrectPose name="CorrectPose" frame="{frame}" mask="{mask}" candidates="{candidates}"

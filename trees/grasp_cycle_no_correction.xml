@@ -8,7 +8,7 @@
   attempts) under a cancel guard, place the object and report. Each stage has
   its matching recovery:
     Perceive      -> re-perceive (camera gave no frame, network error)
-    Plan (IK)     -> the next grasp candidate when the pose is unreachable
+    Plan (IK)     -> the next grasp candidate when the pose is unreachable or a finger would land on a neighbour
     GraspVerify   -> open, retreat, then the attempt fails and is retried
   Failures that a retry cannot fix (a click on the table, a category that is
   not in view) end the cycle at once. Every failure's reason code is on the
@@ -45,7 +45,7 @@
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
                     mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}"/>
       <RecoveryNode name="PlanOrNextCandidate" retries="4"
-                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth">
+                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked">
         <Sequence name="PoseAndPlan" memory="true">
           <UseRawGrasp name="RawGrasp" frame="{frame}" mask="{mask}" candidates="{candidates}"
                        candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>

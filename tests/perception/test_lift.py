@@ -105,3 +105,18 @@ def test_an_object_lying_on_another_is_grasped_above_the_lower_one_and_placed_by
         pose = lift_grasp(Grasp2D((float(us.mean()), float(vs.mean())), math.pi / 2, 55.0, 0.9), frame, mask)
     assert hi_below[2] < pose.position[2] < hi_top[2]
     np.testing.assert_allclose(pose.target_center[:2], [(lo_top[0] + hi_top[0]) / 2, (lo_top[1] + hi_top[1]) / 2], atol=0.02)
+
+
+def test_a_grasp_whose_finger_would_land_on_a_taller_neighbour_is_refused():
+    """Cluttered scene: a flat turtle with a 9 cm horse beside it; a wide grasp along it puts a finger on the horse."""
+    from hardware.sim import SimWorkcell, build_scene_spec
+
+    with SimWorkcell(build_scene_spec("cluttered", 102003, category="turtle"), seed=102003) as cell:
+        frame = cell.robot.camera.capture()
+        turtle = next(o for o in cell.objects if o.category == "turtle")
+        mask = cell.segmentation() == turtle.id
+        with pytest.raises(PerceptionError) as info:
+            lift_grasp(Grasp2D((430.0, 227.0), math.radians(10), 70.0, 0.9), frame, mask)
+        narrow = lift_grasp(Grasp2D((436.0, 215.0), math.radians(10), 49.0, 0.9), frame, mask)
+    assert info.value.reason == "fingers_blocked"
+    assert narrow.position[2] < 0.03  # below the turtle's 3.2 cm top
