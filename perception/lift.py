@@ -150,20 +150,31 @@ def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, open
     axis = np.array([math.cos(angle), math.sin(angle)])
     normal = np.array([-axis[1], axis[0]])
     c = np.asarray(center, dtype=np.float64)
-    outside = cv2.dilate(mask.astype(np.uint8), np.ones((5, 5), np.uint8)) == 0
-    floors = []
+    strips = []
     for sign in (-1.0, 1.0):
         tip = c + sign * axis * reach
-        strip = np.array([c - normal * half_width, tip - normal * half_width,
-                          tip + normal * half_width, c + normal * half_width])
-        region = np.zeros((h, w), np.uint8)
-        cv2.fillConvexPoly(region, np.round(strip * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
-        d = frame.depth
-        under = (region > 0) & np.isfinite(d) & (d > 0) & outside
+        strips.append(np.array([c - normal * half_width, tip - normal * half_width,
+                                tip + normal * half_width, c + normal * half_width]))
+    # Work in the strips' bounding window (the dilation needs 2 px more around it), not the whole image.
+    corners = np.concatenate(strips)
+    u0, v0 = (max(0, int(math.floor(x)) - 3) for x in corners.min(axis=0))
+    u1, v1 = min(w, int(math.ceil(corners[:, 0].max())) + 4), min(h, int(math.ceil(corners[:, 1].max())) + 4)
+    if u0 >= u1 or v0 >= v1:
+        return None
+    gu0, gv0 = max(0, u0 - 2), max(0, v0 - 2)
+    grown = cv2.dilate(mask[gv0:min(h, v1 + 2), gu0:min(w, u1 + 2)].astype(np.uint8), np.ones((5, 5), np.uint8))
+    outside = grown[v0 - gv0:v1 - gv0, u0 - gu0:u1 - gu0] == 0
+    d = frame.depth[v0:v1, u0:u1]
+    valid = np.isfinite(d) & (d > 0) & outside
+    floors = []
+    for strip in strips:
+        region = np.zeros(d.shape, np.uint8)
+        cv2.fillConvexPoly(region, np.round((strip - [u0, v0]) * 16).astype(np.int32), 1, lineType=cv2.LINE_8, shift=4)
+        under = (region > 0) & valid
         if under.sum() < params.min_finger_pixels:
             continue
         rv, ru = np.nonzero(under)
-        z = back_project(frame, ru, rv, d[rv, ru])[:, 2]
+        z = back_project(frame, ru + u0, rv + v0, d[rv, ru])[:, 2]
         floors.append(float(np.percentile(z, params.finger_percentile)))
     return max(floors) if floors else None
 
