@@ -104,12 +104,16 @@ def back_project(frame: RGBDFrame, u, v, depth) -> np.ndarray:
     return camera @ frame.T_base_camera[:3, :3].T + frame.T_base_camera[:3, 3]
 
 
+def _pixels_per_metre(frame: RGBDFrame, z_cam: float) -> float:
+    return 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam
+
+
 def pixels_for_distance(frame: RGBDFrame, center: tuple[float, float], distance: float,
                         mask: TargetMask | np.ndarray | None = None) -> float:
     """How many pixels ``distance`` metres span at the depth of ``center`` (e.g. the gripper's
     maximum opening, for CorrectionParams.max_width_px)."""
     z = centre_depth(frame, center, _mask_of(mask, frame.depth.shape))
-    return float(distance * 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z)
+    return float(distance * _pixels_per_metre(frame, z))
 
 
 def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParams) -> float:
@@ -143,7 +147,7 @@ def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, open
     opening plus the finger's thickness, one finger wide, with the (slightly
     grown) mask left out: the object itself is what the fingers close on.
     """
-    px_per_m = 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam
+    px_per_m = _pixels_per_metre(frame, z_cam)
     reach = opening_px / 2 + params.finger_thickness * px_per_m
     half_width = params.finger_width * px_per_m / 2
     h, w = frame.depth.shape
@@ -207,7 +211,7 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     z_axis = np.array([0.0, 0.0, -1.0])
     y_axis = np.cross(z_axis, x_axis)
 
-    opening_px = min(grasp.width, max_opening * 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam)
+    opening_px = min(grasp.width, max_opening * _pixels_per_metre(frame, z_cam))
     # Without a mask the strips would hold the object itself.
     floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
     if floor is not None and floor > float(top[2]) - params.min_finger_depth:
