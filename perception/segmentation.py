@@ -26,7 +26,8 @@ whose weights cannot be had here):
    image and therefore cut from the top by the continuity test, are taken back when they lie
    under the object's footprint on the plane and not above its highest point.
 6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
-   resolution, and the score rates how much of the mask boundary lies on real edges
+   resolution, where its pixels that lie on the table in the camera's own depth are dropped
+   (the working resolution blurs the outline by a pixel or two), and the score rates how much of the mask boundary lies on real edges
    and how compact the mask is.
 
 The work is done at a reduced resolution (``SegmentationParams.scale``) to stay within a
@@ -149,6 +150,7 @@ class Segmenter:
         if isinstance(prompt, BoxPrompt):
             score *= _box_iou(region.bbox(), self._working_box(scene, prompt))
         mask = self._to_camera_resolution(region, height, width)
+        mask = self._trim_to_foreground(scene, frame, mask)
         kind = "point" if isinstance(prompt, PointPrompt) else "box"
         return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
 
@@ -456,7 +458,10 @@ class Segmenter:
             tried += 1
             ii, jj = np.nonzero(inside == label)
             for region in self._object_of(scene, int(label), (int(ii[0] + i0), int(jj[0] + j0)), box_parts):
-                covered[scene.parts.labels[region.rows, region.cols][region.mask]] = True
+                # Parts this object holds need no candidate of their own; a few pixels of a neighbour's
+                # part (a wall taken back, a hole filled) do not make the neighbour's part covered.
+                held = np.bincount(scene.parts.labels[region.rows, region.cols][region.mask], minlength=scene.parts.count)
+                covered |= held >= 0.5 * scene.parts.area
                 total = np.count_nonzero(region.mask)
                 fit = _box_iou(region.bbox(), box)  # unclipped: an object reaching far out of the box does not fit it
                 region = region.clipped(*window)
@@ -555,6 +560,22 @@ class Segmenter:
         hull_area = cv2.contourArea(hull) + 0.5 * cv2.arcLength(hull, True) + 1.0
         solidity = min(1.0, ii.size / hull_area)
         return 0.5 * max(0.0, agreement) + 0.5 * solidity
+
+    def _trim_to_foreground(self, scene: "_Scene", frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
+        """Drop the mask's camera pixels that lie on the table: the working resolution blurs the outline
+        by a camera pixel or two, which on a small object is a sizeable share of its area."""
+        if self.params.scale == 1 or not np.any(mask):
+            return mask
+        x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
+        depth = cv2.medianBlur(np.nan_to_num(np.asarray(frame.depth[y : y + h, x : x + w], np.float32)), 3)
+        K = np.asarray(frame.K, dtype=np.float64)
+        ray_x = ((np.arange(x, x + w) - K[0, 2]) / K[0, 0]).astype(np.float32)
+        ray_y = ((np.arange(y, y + h) - K[1, 2]) / K[1, 1]).astype(np.float32)
+        height = _plane_coordinate(scene.T_plane_camera, 2, np.where(depth > 0, depth, np.nan), ray_x, ray_y)
+        table = height <= self.params.foreground_height  # NaN (no depth) compares False: kept
+        trimmed = mask.copy()
+        trimmed[y : y + h, x : x + w] &= ~table
+        return trimmed
 
     def _to_camera_resolution(self, region: "_Region", height: int, width: int) -> np.ndarray:
         """The camera-resolution mask. Working pixel j sampled camera pixel s*j, so camera pixel x lies at

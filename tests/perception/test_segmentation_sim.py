@@ -51,6 +51,15 @@ def test_point_prompts_give_each_object(scene):
         assert iou(segment(frame, interior_click(truth)).mask, truth) >= 0.8, f"object {k}"
 
 
+def test_masks_stay_off_the_table(scene):
+    # The working resolution blurs the outline by a camera pixel or two; the camera-resolution trim
+    # drops what of that lies on the table (before it, about 4 % of each mask was table).
+    frame, ids, object_ids = scene
+    for k in visible_objects(ids, object_ids):
+        mask = segment(frame, interior_click(ids == k)).mask
+        assert np.count_nonzero(mask & (ids < 0)) <= 0.01 * np.count_nonzero(mask), f"object {k}"
+
+
 def test_box_prompts_give_each_object(scene):
     frame, ids, object_ids = scene
     for k in visible_objects(ids, object_ids):
