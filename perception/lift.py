@@ -14,8 +14,11 @@
   enough valid pixels there it is the median height of a ring just outside the
   mask, or the table plane z = 0 of the base frame when there is no mask.
   When that surface is less than ``min_finger_depth`` below the object's top
-  (a finger would land on a taller neighbour), the grasp is refused with
-  reason ``fingers_blocked``, so the tree tries another grasp.
+  (a finger would land on a taller neighbour), the opening is narrowed in
+  ``narrowing_step`` steps, down to the object's extent along the axis plus
+  ``finger_clearance`` on each side, until the neighbour is out of the sweep;
+  when none clears it, the grasp is refused with reason ``fingers_blocked``,
+  so the tree tries another grasp.
 - Orientation: z axis = approach, straight down (base -z); x axis = closing
   direction = the image grasp axis back-projected at the object's depth and
   projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
@@ -58,6 +61,8 @@ class LiftParams:
     finger_percentile: float = 80.0  # of the heights under one finger: its highest surface, robust to depth noise
     min_finger_pixels: int = 15
     min_finger_depth: float = 0.01  # m below the object's top the fingers must reach to grip it
+    finger_clearance: float = 0.008  # m left between a finger and the object when the opening is narrowed
+    narrowing_step: float = 0.005  # m the opening shrinks per try when a finger would land on a neighbour
 
 
 def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
@@ -183,6 +188,16 @@ def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, open
     return max(floors) if floors else None
 
 
+def _half_extent_px(mask: np.ndarray, center, angle: float, half_band_px: float) -> float:
+    """How far (px) the mask reaches from ``center`` along the grasp axis, within a finger-wide band."""
+    vs, us = np.nonzero(mask)
+    du, dv = us - center[0], vs - center[1]
+    along = du * math.cos(angle) + dv * math.sin(angle)
+    across = -du * math.sin(angle) + dv * math.cos(angle)
+    band = np.abs(across) <= half_band_px
+    return float(np.max(np.abs(along[band]))) + 0.5 if band.any() else 0.0
+
+
 def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray | None = None,
                max_opening: float = 0.12, params: LiftParams = LiftParams()) -> GraspPose:
     """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
@@ -211,12 +226,25 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     z_axis = np.array([0.0, 0.0, -1.0])
     y_axis = np.cross(z_axis, x_axis)
 
-    opening_px = min(grasp.width, max_opening * _pixels_per_metre(frame, z_cam))
+    px_per_m = _pixels_per_metre(frame, z_cam)
+    opening_px = min(grasp.width, max_opening * px_per_m)
     # Without a mask the strips would hold the object itself.
     floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
-    if floor is not None and floor > float(top[2]) - params.min_finger_depth:
-        raise PerceptionError("fingers_blocked", f"a finger would land on something {100 * floor:.1f} cm high beside "
-                                                 f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
+    ceiling = float(top[2]) - params.min_finger_depth
+    if floor is not None and floor > ceiling:
+        # A narrower opening may leave the neighbour outside the fingers' sweep.
+        narrowest = 2 * _half_extent_px(m, grasp.center, grasp.angle, params.finger_width * px_per_m / 2) \
+            + 2 * params.finger_clearance * px_per_m
+        step = params.narrowing_step * px_per_m
+        for trial in np.arange(opening_px - step, narrowest - step, -step):
+            trial = max(float(trial), narrowest)
+            narrowed = _finger_floor(frame, m, grasp.center, grasp.angle, trial, z_cam, params)
+            if narrowed is None or narrowed <= ceiling:
+                opening_px, floor, opening = trial, narrowed, trial / px_per_m
+                break
+        else:
+            raise PerceptionError("fingers_blocked", f"a finger would land on something {100 * floor:.1f} cm high beside "
+                                                     f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
     support = floor if floor is not None else _support_height(frame, m, params)
     height = max(0.0, float(top[2]) - support)
     below_top = min(params.depth_fraction * height, params.max_grasp_depth)

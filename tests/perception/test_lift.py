@@ -120,3 +120,40 @@ def test_a_grasp_whose_finger_would_land_on_a_taller_neighbour_is_refused():
         narrow = lift_grasp(Grasp2D((436.0, 215.0), math.radians(10), 49.0, 0.9), frame, mask)
     assert info.value.reason == "fingers_blocked"
     assert narrow.position[2] < 0.03  # below the turtle's 3.2 cm top
+
+
+def with_tall_patch(frame, centre_xy, half_size: float, height: float):
+    """The frame with a square block ``height`` tall standing at ``centre_xy`` (top face only, ray-cast)."""
+    h, w = frame.depth.shape
+    us, vs = np.meshgrid(np.arange(w), np.arange(h))
+    rays = np.stack([(us - frame.K[0, 2]) / frame.K[0, 0], (vs - frame.K[1, 2]) / frame.K[1, 1], np.ones((h, w))], -1)
+    R, t = frame.T_base_camera[:3, :3], frame.T_base_camera[:3, 3]
+    along = rays @ R.T
+    z_cam = (height - t[2]) / along[..., 2]
+    points = along * z_cam[..., None] + t
+    on_top = (np.abs(points[..., 0] - centre_xy[0]) <= half_size) & (np.abs(points[..., 1] - centre_xy[1]) <= half_size)
+    depth = frame.depth.copy()
+    depth[on_top] = z_cam[on_top]
+    return dataclasses.replace(frame, depth=depth)
+
+
+@pytest.mark.parametrize("gap, narrowed", [(0.04, True), (0.02, False)])
+def test_a_neighbour_within_the_opening_narrows_it_or_refuses_the_grasp(scene, gap, narrowed):
+    """A 9 cm block beside the 3.5 cm wide box: a 9 cm opening would put a finger on it. Beyond the
+    narrowest opening (box plus clearance) the grasp closes in; right beside the box it is refused."""
+    frame, box = scene
+    closing_yaw = 0.5 + math.pi / 2 - math.pi
+    direction = np.array([math.cos(closing_yaw), math.sin(closing_yaw)])
+    block = with_tall_patch(frame, np.asarray(CENTRE_XY) + (gap + 0.01) * direction, 0.01, 0.09)
+    top = (*CENTRE_XY, 0.05)
+    u, v, z_cam = project(frame, top)
+    grasp = Grasp2D((u, v), image_angle_of_yaw(frame, closing_yaw, top), 0.09 * frame.K[0, 0] / z_cam, 0.9)
+    assert lift_grasp(grasp, frame, box).opening == pytest.approx(0.09, rel=0.03)  # no block: as asked
+    if narrowed:
+        pose = lift_grasp(grasp, block, box)
+        assert 0.035 + 2 * 0.008 - 0.003 <= pose.opening <= 0.075
+        assert pose.position[2] == pytest.approx(0.025, abs=0.004)
+    else:
+        with pytest.raises(PerceptionError) as info:
+            lift_grasp(grasp, block, box)
+        assert info.value.reason == "fingers_blocked"
