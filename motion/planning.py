@@ -144,7 +144,7 @@ class MotionConfig:
                 max_velocity=np.array(robot["max_velocity"], dtype=float),
                 max_acceleration=np.array(robot["max_acceleration"], dtype=float),
                 max_jerk=np.array(robot["max_jerk"], dtype=float),
-                grip_force=float(cfg["gripper"]["default_force"]),
+                grip_force=float(m.get("grip_force", cfg["gripper"]["default_force"])),
                 max_opening=float(cfg["gripper"]["max_opening"]),
                 camera=dict(cfg.get("camera", {})),
             )

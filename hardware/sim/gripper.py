@@ -5,7 +5,9 @@ angle at the configured closing speed (about 1 rad/s) with a low torque limit
 (about 0.12 N m, so the grip force is predictable); each distal tip follows
 half its proximal angle. When the closing fingers stop (on an object or fully
 closed) each finger's target is set to its current angle + 0.05 rad, so the
-fingers keep a steady squeeze instead of pushing the object around. See
+fingers keep a steady squeeze instead of pushing the object around. A close
+command's force sets the torque the fingers hold with from then on; they close
+at no more than the nominal torque, since a harder closing pushes objects about. See
 shared/reference/sim-gripper.md for the measurements behind these numbers.
 """
 from __future__ import annotations
@@ -48,6 +50,7 @@ class SimGripper:
         self._default_force = float(cfg["default_force"])
         self._targets = np.zeros(len(fingers))
         self._torque = OPEN_TORQUE
+        self._hold_torque = OPEN_TORQUE
         self._closing = False
         self._moving = False
         self._still_steps = 0
@@ -68,7 +71,10 @@ class SimGripper:
         """Close until the fingers stall; ``force`` (N) scales the finger torque limit around the measured default."""
         force = self._default_force if force is None else max(float(force), 0.0)
         torque = float(np.clip(self._torque_limit * force / self._default_force, *TORQUE_RANGE))
-        self._start(self._closed_angle, torque, closing=True)
+        # Close at no more than the measured nominal torque (a harder closing pushes objects about);
+        # the requested force is applied once the fingers have stalled on the object.
+        self._start(self._closed_angle, min(torque, self._torque_limit), closing=True)
+        self._hold_torque = torque
 
     def _start(self, angle: float, torque: float, closing: bool) -> None:
         self._targets = np.full(len(self._fingers), angle)
@@ -113,6 +119,7 @@ class SimGripper:
                 self._moving = False
                 if self._closing:
                     self._targets = angles + SQUEEZE
+                    self._torque = self._hold_torque
         for joint, target in zip(self._fingers, self._targets):
             pybullet.setJointMotorControl2(self._body, joint, pybullet.POSITION_CONTROL, targetPosition=float(target),
                                            force=self._torque, maxVelocity=self._speed, physicsClientId=client)

@@ -60,3 +60,14 @@ def test_two_trial_eval_writes_outputs_and_is_identical_for_one_and_two_workers(
     data = json.loads((tmp_path / "results.json").read_text())
     assert len(data["trials"]) == 2 and data["table"]["single"]["click"]["average"]["corrected"]["trials"] == 1
     assert len((tmp_path / "results.csv").read_text().strip().splitlines()) == 3
+
+
+def test_a_banana_held_off_centre_stays_in_the_grip_through_the_transfer():
+    """A single-scene banana (seed 4004, raw grasp) that slid out of the 1.5 N grip during the transfer
+    to the drop zone; the pick now holds with 2.5 N once the fingers have stalled ([motion] grip_force)."""
+    from executive.evaluation import TrialSpec
+
+    spec = TrialSpec(0, "single", "click", "banana", False, 4004, click_seed=4004 * 7)
+    (result,) = run_trials([spec], workers=1, weights=WEIGHTS)
+    assert result.lifted and result.held_s >= 2.0
+    assert result.success, result.reason
