@@ -106,8 +106,8 @@ def test_ik_failure_moves_to_the_next_candidate(make_harness):
     def wrap(stack):
         stack.planner = FlakyPlanner(stack.planner)
 
-    h = make_harness(scene="cluttered", seed=1, wrap=wrap)  # its lemon has two grasp candidates
-    h.send(h.click_on(0))
+    h = make_harness(scene="cluttered", seed=1, wrap=wrap)  # its banana (object 1) has two grasp candidates
+    h.send(h.click_on(1))
     result = h.until_result(1)
 
     assert result["success"], result
