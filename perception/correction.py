@@ -166,6 +166,11 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
 
     moments = cv2.moments(crop, binaryImage=True)
     centre = np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
+    ci, cj = int(round(centre[1])), int(round(centre[0]))
+    if not crop[min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)]:
+        # The centroid fell into a hole (a tape's inside, between a C's arms): a grasp there would span
+        # the whole object. Grasp the piece of the object under the predicted centre instead.
+        return _grasp_the_wall(grasp, crop, (u0, v0), params, raw)
 
     contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     points = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)
@@ -180,12 +185,6 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     rect_angle = min(candidates, key=lambda a: _angle_difference(a, grasp.angle))
     angle_kept = math.degrees(_angle_difference(rect_angle, grasp.angle)) > params.angle_threshold_deg
     angle = wrap_angle(grasp.angle) if angle_kept else rect_angle
-
-    ci, cj = int(round(centre[1])), int(round(centre[0]))
-    if not crop[min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)]:
-        # The centroid fell into a hole (a tape's inside, between a C's arms): a grasp there would span
-        # the whole object. Grasp the piece of the object under the predicted centre instead.
-        return _grasp_the_wall(grasp, crop, (u0, v0), params, raw)
 
     direction = np.array([math.cos(angle), math.sin(angle)])
     chord = _chord(hull, centre, direction)
@@ -223,4 +222,3 @@ def _grasp_the_wall(grasp: Grasp2D, crop: np.ndarray, origin, params: Correction
     centre = np.asarray(grasp.center, dtype=np.float64) + middle * axis
     wall = Grasp2D((float(centre[0]), float(centre[1])), float(wrap_angle(grasp.angle)), float(width), grasp.quality)
     return CorrectionResult(wall, True, "wall", grasp)
-
