@@ -198,6 +198,23 @@ def _half_extent_px(mask: np.ndarray, center, angle: float, half_band_px: float)
     return float(np.max(np.abs(along[band]))) + 0.5 if band.any() else 0.0
 
 
+def _clear_opening(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, opening_px: float, z_cam: float,
+                   ceiling: float, params: LiftParams) -> tuple[float, float | None] | None:
+    """The widest opening below ``opening_px``, in ``narrowing_step`` steps down to the object's extent plus
+    ``finger_clearance`` a side, whose finger floor stays at or below ``ceiling``: (opening px, its floor), or None."""
+    px_per_m = _pixels_per_metre(frame, z_cam)
+    narrowest = 2 * _half_extent_px(mask, grasp.center, grasp.angle, params.finger_width * px_per_m / 2) \
+        + 2 * params.finger_clearance * px_per_m
+    if narrowest >= opening_px:
+        return None
+    step = params.narrowing_step * px_per_m
+    for trial in [*np.arange(opening_px - step, narrowest, -step), narrowest]:
+        floor = _finger_floor(frame, mask, grasp.center, grasp.angle, float(trial), z_cam, params)
+        if floor is None or floor <= ceiling:
+            return float(trial), floor
+    return None
+
+
 def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray | None = None,
                max_opening: float = 0.12, params: LiftParams = LiftParams()) -> GraspPose:
     """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
@@ -232,19 +249,12 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
     ceiling = float(top[2]) - params.min_finger_depth
     if floor is not None and floor > ceiling:
-        # A narrower opening may leave the neighbour outside the fingers' sweep.
-        narrowest = 2 * _half_extent_px(m, grasp.center, grasp.angle, params.finger_width * px_per_m / 2) \
-            + 2 * params.finger_clearance * px_per_m
-        step = params.narrowing_step * px_per_m
-        for trial in np.arange(opening_px - step, narrowest - step, -step):
-            trial = max(float(trial), narrowest)
-            narrowed = _finger_floor(frame, m, grasp.center, grasp.angle, trial, z_cam, params)
-            if narrowed is None or narrowed <= ceiling:
-                opening_px, floor, opening = trial, narrowed, trial / px_per_m
-                break
-        else:
+        narrowed = _clear_opening(frame, m, grasp, opening_px, z_cam, ceiling, params)
+        if narrowed is None:
             raise PerceptionError("fingers_blocked", f"a finger would land on something {100 * floor:.1f} cm high beside "
                                                      f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
+        opening_px, floor = narrowed
+        opening = opening_px / px_per_m
     support = floor if floor is not None else _support_height(frame, m, params)
     height = max(0.0, float(top[2]) - support)
     below_top = min(params.depth_fraction * height, params.max_grasp_depth)

@@ -27,8 +27,8 @@ whose weights cannot be had here):
    under the object's footprint on the plane and not above its highest point.
 6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
    resolution, where its pixels that lie on the table in the camera's own depth are dropped
-   (the working resolution blurs the outline by a pixel or two), and the score rates how much of the mask boundary lies on real edges
-   and how compact the mask is.
+   (the working resolution blurs the outline by a pixel or two), and the score rates how much
+   of the mask boundary lies on real edges and how compact the mask is.
 
 The work is done at a reduced resolution (``SegmentationParams.scale``) to stay within a
 few milliseconds on a small CPU.
@@ -158,16 +158,10 @@ class Segmenter:
     def _prepare(self, frame: RGBDFrame) -> "_Scene":
         p = self.params
         s = p.scale
-        depth = _subsample(np.asarray(frame.depth, dtype=np.float32), s)
-        depth[~np.isfinite(depth)] = 0.0
-        # A 3x3 median removes sensor holes and single-pixel spikes but keeps depth steps sharp.
-        depth = cv2.medianBlur(depth, 3)
-        valid = depth > 0
-        depth[~valid] = np.nan
-        K = np.asarray(frame.K, dtype=np.float64)
-        # Rays at unit depth; the working pixel (j, i) is the camera pixel (s*j, s*i).
-        ray_x = ((np.arange(depth.shape[1]) * s - K[0, 2]) / K[0, 0]).astype(np.float32)
-        ray_y = ((np.arange(depth.shape[0]) * s - K[1, 2]) / K[1, 1]).astype(np.float32)
+        depth = _denoised_depth(_subsample(np.asarray(frame.depth, dtype=np.float32), s))
+        valid = np.isfinite(depth)
+        # The working pixel (j, i) is the camera pixel (s*j, s*i).
+        ray_x, ray_y = _unit_rays(frame.K, np.arange(depth.shape[1]) * s, np.arange(depth.shape[0]) * s)
 
         T_plane_camera = None
         if p.plane in ("auto", "known"):
@@ -567,11 +561,9 @@ class Segmenter:
         if self.params.scale == 1 or not np.any(mask):
             return mask
         x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
-        depth = cv2.medianBlur(np.nan_to_num(np.asarray(frame.depth[y : y + h, x : x + w], np.float32)), 3)
-        K = np.asarray(frame.K, dtype=np.float64)
-        ray_x = ((np.arange(x, x + w) - K[0, 2]) / K[0, 0]).astype(np.float32)
-        ray_y = ((np.arange(y, y + h) - K[1, 2]) / K[1, 1]).astype(np.float32)
-        height = _plane_coordinate(scene.T_plane_camera, 2, np.where(depth > 0, depth, np.nan), ray_x, ray_y)
+        depth = _denoised_depth(np.asarray(frame.depth[y : y + h, x : x + w], dtype=np.float32))
+        ray_x, ray_y = _unit_rays(frame.K, np.arange(x, x + w), np.arange(y, y + h))
+        height = _plane_coordinate(scene.T_plane_camera, 2, depth, ray_x, ray_y)
         table = height <= self.params.foreground_height  # NaN (no depth) compares False: kept
         trimmed = mask.copy()
         trimmed[y : y + h, x : x + w] &= ~table
@@ -823,6 +815,20 @@ def _check_prompt(prompt, width: int, height: int) -> None:
     raise PerceptionError(
         "bad_prompt", f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"
     )
+
+
+def _denoised_depth(depth: np.ndarray) -> np.ndarray:
+    """float32 depth with a 3x3 median (removes sensor holes and single-pixel spikes but keeps depth
+    steps sharp); pixels without a reading are NaN."""
+    depth = cv2.medianBlur(np.where(np.isfinite(depth), depth, 0.0).astype(np.float32), 3)
+    depth[depth <= 0] = np.nan
+    return depth
+
+
+def _unit_rays(K, us: np.ndarray, vs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """x / z of camera columns ``us`` and y / z of rows ``vs``: the rays at unit depth."""
+    K = np.asarray(K, dtype=np.float64)
+    return ((us - K[0, 2]) / K[0, 0]).astype(np.float32), ((vs - K[1, 2]) / K[1, 1]).astype(np.float32)
 
 
 def _subsample(image: np.ndarray, s: int) -> np.ndarray:
