@@ -1,6 +1,10 @@
-"""Render an ``executive eval`` results.json as the Markdown tables of docs/results.md, beside the paper's figures.
+"""Render ``executive eval`` results.json files as the Markdown tables of docs/results.md, beside the paper's figures.
 
-Usage: python benchmarks/results_markdown.py eval_out/results.json > table.md
+A long evaluation may run one scene type per command (``--scenes cluttered``, ...): give every results.json
+and the scenes are rendered as one table. Trials are seeded per scene, category and trial number, so the
+split runs hold the same trials as one run of all scenes.
+
+Usage: python benchmarks/results_markdown.py eval_out/results.json [more/results.json ...] > table.md
 """
 from __future__ import annotations
 
@@ -46,7 +50,20 @@ def render(data: dict) -> str:
     return "\n".join(["## Averages\n", *summary, "\n## Per category", *lines, "\n## Failures by reason\n", *failure_lines])
 
 
+def merge(runs: list[dict]) -> dict:
+    """One results dict from runs of different scene types, scenes in the paper's order."""
+    tables: dict = {}
+    for run in runs:
+        for scene, modes in run["table"].items():
+            if scene in tables:
+                sys.exit(f"scene '{scene}' is in more than one results file: give each scene's results once")
+            tables[scene] = modes
+    order = ("single", "cluttered", "stacked")
+    return {"table": {scene: tables[scene] for scene in sorted(tables, key=order.index)},
+            "trials": [trial for run in runs for trial in run["trials"]]}
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
+    if len(sys.argv) < 2:
         sys.exit(__doc__.strip().splitlines()[-1])
-    print(render(json.loads(open(sys.argv[1]).read())))
+    print(render(merge([json.loads(open(path).read()) for path in sys.argv[1:]])))
