@@ -137,10 +137,15 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     from executive.runner import Runner
     from executive.stack import SimOptions, build_sim_stack
     from executive.tree_loading import load_tree
+    from hardware.errors import SceneError
     from hardware.robot_description import load_description
     from hardware.sim import build_scene_spec
 
-    scene = build_scene_spec(spec.scene, spec.scene_seed, category=spec.category)
+    try:
+        scene = build_scene_spec(spec.scene, spec.scene_seed, category=spec.category)
+    except SceneError as exc:
+        # One unbuildable scene must not end an evaluation of thousands of trials; it counts as a failure.
+        return _unjudged(spec, "scene_error", {"error": str(exc)})
     stack = build_sim_stack(
         SimOptions(scene=scene, seed=spec.scene_seed),
         grasp_net=_WORKER["grasp_net"], detector=_WORKER["detector"],

@@ -52,7 +52,9 @@ DEFAULT_SCENE_FILE = Path(__file__).with_name("default_scene.json")
 SHAPE_PROBABILITY = 0.15  # share of random pybullet shapes among sampled objects
 SHAPE_EXTENT_RANGE = (0.05, 0.08)  # m, largest side of a sampled random shape
 STACK_BASES = ("box", "tape", "turtle", "crocodile", "mango", "bottle")
-MAX_ATTEMPTS = 30
+# Arrangements tried per seed before giving up; each attempt has its own seeded draw, so a larger limit
+# leaves every scene that built before unchanged. Stacked dinosaur scenes need up to 32 (seed 203018).
+MAX_ATTEMPTS = 100
 DROP_CLEARANCE = 0.002  # m above the support when an object is put down
 SETTLE_MAX_S = 2.0
 REST_LINEAR = 0.005  # m/s

@@ -71,3 +71,17 @@ def test_a_banana_held_off_centre_stays_in_the_grip_through_the_transfer():
     (result,) = run_trials([spec], workers=1, weights=WEIGHTS)
     assert result.lifted and result.held_s >= 2.0
     assert result.success, result.reason
+
+
+def test_a_scene_that_cannot_be_built_is_a_failed_trial_not_the_end_of_the_evaluation(monkeypatch):
+    import hardware.sim
+    from executive.evaluation import TrialSpec, run_trial
+    from hardware.errors import SceneError
+
+    def unbuildable(name, seed, category=None):
+        raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in 100 attempts: try another seed")
+
+    monkeypatch.setattr(hardware.sim, "build_scene_spec", unbuildable)
+    result = run_trial(TrialSpec(0, "stacked", "click", "dinosaur", True, 203018, click_seed=0))
+    assert not result.success and result.reason == "scene_error"
+    assert "203018" in result.instruction["error"]

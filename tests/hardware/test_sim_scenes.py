@@ -130,3 +130,10 @@ def test_a_scene_drawn_for_a_category_names_its_target_and_a_stacked_target_lies
         with SimWorkcell(stacked, depth_noise=False, camera_size=(64, 48)) as cell:
             assert cell.object_height(cell.objects[stacked.target]) > 0.01
     assert build_scene_spec("cluttered", 3).target is None
+
+
+def test_a_stacked_dinosaur_scene_that_needs_more_than_thirty_draws_builds():
+    """Seed 203018 (trial 18 of the evaluation's stacked dinosaurs) found no stable draw in 30 attempts,
+    which ended a 50-trial evaluation; its 32nd draw rests with the dinosaur on another object."""
+    spec = build_scene_spec("stacked", 203018, category="dinosaur")
+    assert spec.objects[spec.target].category == "dinosaur"
