@@ -62,13 +62,20 @@ class TrialResult:
 
 
 def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(True, False)) -> list[TrialSpec]:
-    """All trials of an evaluation, in a fixed order; the same scene seeds for raw and corrected (paired)."""
+    """All trials of an evaluation, in a fixed order; the same scene seeds for raw and corrected (paired).
+
+    A scene seed depends on the scene type, the category and the trial number only, so an evaluation of a
+    subset (``--categories tape``, ``--scenes stacked``) repeats the same trials of the full one.
+    """
+    from hardware.sim import CATEGORIES
+
     specs = []
     for scene in scenes:
         for mode in modes:
-            for c, category in enumerate(categories):
+            for category in categories:
                 for k in range(trials):
-                    scene_seed = seed * 1_000_003 + SCENE_TYPES.index(scene) * 100_000 + c * 1_000 + k
+                    scene_seed = (seed * 1_000_003 + SCENE_TYPES.index(scene) * 100_000
+                                  + CATEGORIES.index(category) * 1_000 + k)
                     for correction in corrections:
                         specs.append(TrialSpec(len(specs), scene, mode, category, correction, scene_seed,
                                                click_seed=scene_seed * 7 + MODES.index(mode)))

@@ -40,6 +40,15 @@ def test_trial_specs_pair_raw_and_corrected_on_the_same_scene():
     assert len({s.scene_seed for s in specs}) == 4
 
 
+def test_a_subset_of_categories_repeats_the_full_evaluations_trials():
+    from hardware.sim import CATEGORIES
+
+    full = [s for s in trial_specs(("stacked",), ("click",), CATEGORIES, trials=3, seed=0) if s.category == "tape"]
+    subset = trial_specs(("stacked",), ("click",), ("tape",), trials=3, seed=0)
+    assert [(s.scene_seed, s.click_seed, s.correction) for s in subset] == \
+        [(s.scene_seed, s.click_seed, s.correction) for s in full]
+
+
 @pytest.mark.skipif(WEIGHTS is not None and not WEIGHTS.is_file(), reason="no grasp network weights available")
 def test_two_trial_eval_writes_outputs_and_is_identical_for_one_and_two_workers(tmp_path):
     specs = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0)
