@@ -59,6 +59,7 @@ class TrialResult:
     attempts: int = 0
     robot_s: float = 0.0
     timings_ms: dict = field(default_factory=dict)
+    corrections: list = field(default_factory=list)  # the correction's reason per attempt (corrected trials)
 
 
 def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(True, False)) -> list[TrialSpec]:
@@ -205,7 +206,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         return TrialResult(
             spec, success, reason, bool(result["success"]), lifted, round(float(held), 3), placed,
             result.get("instruction", {"line": line}), detection_correct, int(result.get("attempts", 0)),
-            round(float(sim.robot.now()), 3), result.get("timings_ms", {}),
+            round(float(sim.robot.now()), 3), result.get("timings_ms", {}), result.get("corrections", []),
         )
     finally:
         stack.close()
@@ -341,12 +342,14 @@ def write_outputs(results: list[TrialResult], table: dict, out: Path, meta: dict
     with open(paths[1], "w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(["index", "scene", "mode", "category", "correction", "scene_seed", "success", "reason",
-                         "executive_success", "lifted", "held_s", "placed", "detection_correct", "attempts", "robot_s"])
+                         "executive_success", "lifted", "held_s", "placed", "detection_correct", "attempts", "robot_s",
+                         "corrections"])
         for r in results:
             s = r.spec
             writer.writerow([s.index, s.scene, s.mode, s.category, int(s.correction), s.scene_seed, int(r.success),
                              r.reason, int(r.executive_success), int(r.lifted), r.held_s, int(r.placed),
-                             "" if r.detection_correct is None else int(r.detection_correct), r.attempts, r.robot_s])
+                             "" if r.detection_correct is None else int(r.detection_correct), r.attempts, r.robot_s,
+                             " ".join(r.corrections)])
     for scene, modes in table.items():
         for mode, entry in modes.items():
             path = out / f"success_{scene}_{mode}.png"

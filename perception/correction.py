@@ -33,10 +33,11 @@ rectangle metric (so a prediction the metric accepts by angle is never turned
 into a different grasp) and rejects the unstable 30-45 degree band.
 
 When the centroid of step 2 falls into a hole of the mask (a tape's inside, between the arms of a
-C), a grasp there would span the whole object; the grasp is instead centred on the run of mask
-pixels along the predicted axis nearest the predicted centre, with that run's length plus the
-margin as width and the predicted angle (reason "wall"). On the image-split validation set, where
-the tapes are, this raised corrected accuracy from 82.1 to 90.6 % (held-out objects: unchanged).
+C), a grasp there would span the whole object: the raw grasp is returned (reason
+"centroid_in_hole"). Grasping the ring's wall under the predicted centre instead raised the
+rectangle metric on the image-split validation set (82.1 to 90.6 %), but in simulated trials the
+fingers tipped the wall up and the tape slid out (single scenes, click mode: tape 78 % with the
+wall grasp, 96 % with the network's own grasp).
 
 Degenerate cases (empty crop, a sliver, an axis that misses the hull, a bad
 mask) return the raw grasp with ``corrected=False`` and a reason; the
@@ -84,10 +85,9 @@ class CorrectionResult:
     """The grasp to use, whether Algorithm 1 changed it, and why.
 
     reason: "corrected" (centre, angle and width from the mask), "angle_kept"
-    (centre and width corrected, the rectangle's angle was beyond the threshold), "wall"
-    (the centroid lay in a hole: the piece of the object under the predicted centre was grasped),
-    or why the raw grasp is returned: "empty_crop", "sliver",
-    "axis_misses_hull", "bad_mask", "bad_grasp".
+    (centre and width corrected, the rectangle's angle was beyond the threshold), or why the raw
+    grasp is returned: "empty_crop", "sliver", "centroid_in_hole", "axis_misses_hull", "bad_mask",
+    "bad_grasp".
     """
 
     grasp: Grasp2D
@@ -168,9 +168,7 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     centre = np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
     ci, cj = int(round(centre[1])), int(round(centre[0]))
     if not crop[min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)]:
-        # The centroid fell into a hole (a tape's inside, between a C's arms): a grasp there would span
-        # the whole object. Grasp the piece of the object under the predicted centre instead.
-        return _grasp_the_wall(grasp, crop, (u0, v0), params, raw)
+        return raw("centroid_in_hole")
 
     contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     points = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)
@@ -200,25 +198,3 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     return CorrectionResult(corrected, True, "angle_kept" if angle_kept else "corrected", grasp,
                             width_clipped=width_clipped, crop_touches_border=touches)
 
-
-def _grasp_the_wall(grasp: Grasp2D, crop: np.ndarray, origin, params: CorrectionParams, raw) -> CorrectionResult:
-    """The run of mask pixels along the predicted axis nearest the predicted centre: its middle becomes
-    the centre and its length plus the margin the width; the predicted angle stays."""
-    axis = np.array([math.cos(grasp.angle), math.sin(grasp.angle)])
-    reach = max(params.max_width_px, grasp.width) / 2
-    t = np.arange(-reach, reach + 0.5, 0.5)
-    points = np.asarray(grasp.center) - np.asarray(origin, dtype=np.float64) + t[:, None] * axis
-    cols, rows = np.round(points[:, 0]).astype(int), np.round(points[:, 1]).astype(int)
-    inside = (rows >= 0) & (cols >= 0) & (rows < crop.shape[0]) & (cols < crop.shape[1])
-    on = np.zeros(t.shape, bool)
-    on[inside] = crop[rows[inside], cols[inside]] > 0
-    if not on.any():
-        return raw("axis_misses_hull")
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
-    runs = list(zip(edges[0::2], edges[1::2] - 1))  # first and last sample of each run
-    first, last = min(runs, key=lambda r: 0.0 if t[r[0]] <= 0 <= t[r[1]] else min(abs(t[r[0]]), abs(t[r[1]])))
-    middle = (t[first] + t[last]) / 2
-    width = min(t[last] - t[first] + PIXEL_EXTENT_PX + params.margin_px, params.max_width_px)
-    centre = np.asarray(grasp.center, dtype=np.float64) + middle * axis
-    wall = Grasp2D((float(centre[0]), float(centre[1])), float(wrap_angle(grasp.angle)), float(width), grasp.quality)
-    return CorrectionResult(wall, True, "wall", grasp)

@@ -95,7 +95,8 @@ class CorrectPose(_PoseStage):
         result, pose, raw_pose = outcome
         cycle = self.stack.cycle
         if cycle is not None:
-            cycle.raw_grasp, cycle.raw_pose, cycle.correction_reason = self._raw, raw_pose, result.reason
+            cycle.raw_grasp, cycle.raw_pose = self._raw, raw_pose
+            cycle.correction_reasons.append(result.reason)
         if pose is None:
             return self.fail(result.reason or "correction_degenerate", f"grasp correction not applied: {result.reason}")
         if cycle is not None:

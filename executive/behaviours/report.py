@@ -37,7 +37,7 @@ class ReportResult(StageBehaviour):
                 attempts=cycle.attempts,
                 raw_grasp=grasp_record(cycle.raw_grasp, cycle.raw_pose),
                 corrected_grasp=grasp_record(cycle.corrected_grasp, cycle.corrected_pose),
-                correction=cycle.correction_reason,
+                corrections=cycle.correction_reasons,
                 timings_ms={stage: round(ms, 3) for stage, ms in cycle.timings_ms.items()},
                 robot_s=round(self.stack.robot.now() - cycle.started, 4),
             )

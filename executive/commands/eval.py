@@ -34,7 +34,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tree", type=Path, help="tree of the corrected trials (default: trees/grasp_cycle.xml)")
     parser.add_argument("--raw-tree", type=Path,
                         help="tree of the raw trials (default: trees/grasp_cycle_no_correction.xml)")
-    parser.add_argument("--no-correction", action="store_true", help="run only the raw (uncorrected) grasps")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--no-correction", action="store_true", help="run only the raw (uncorrected) grasps")
+    which.add_argument("--only-corrected", action="store_true",
+                       help="run only the corrected grasps (raw trials never run the correction stage, so an "
+                            "earlier run's raw results stay valid after a change to it)")
     parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")
     parser.add_argument("--weights", type=Path, help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
@@ -59,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
         path = getattr(args, option)
         if path is not None and not path.is_file():
             raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
-    corrections = (False,) if args.no_correction else (True, False)
+    corrections = (False,) if args.no_correction else (True,) if args.only_corrected else (True, False)
     specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections)
     started = time.time()
     results = run_trials(specs, args.workers, args.weights, args.detector_weights, args.tree, args.raw_tree,

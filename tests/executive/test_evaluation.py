@@ -55,6 +55,9 @@ def test_two_trial_eval_writes_outputs_and_is_identical_for_one_and_two_workers(
     one = run_trials(specs, workers=1, weights=WEIGHTS)
     two = run_trials(specs, workers=2, weights=WEIGHTS)
     assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
+    corrected, raw = one
+    assert corrected.corrections and set(corrected.corrections) <= {"corrected", "angle_kept", "centroid_in_hole"}
+    assert raw.corrections == []  # the raw tree has no correction stage
     for r in one:
         assert r.instruction["op"] == "click"
         assert r.success == (r.reason == "")

@@ -46,18 +46,15 @@ def test_l_shape_grasp_on_one_arm_is_centred_on_that_arm():
     assert abs(g.width - (20 + 10)) <= 1.0
 
 
-def test_ring_grasp_across_the_wall_stays_on_the_wall():
-    # The ring's centroid lies in its hole: re-centring there would span the whole ring.
+def test_ring_whose_centroid_lies_in_its_hole_keeps_the_raw_grasp():
+    # Re-centring on the centroid would put the grasp in the ring's hole and span the whole ring.
     vs, us = np.mgrid[0:200, 0:200]
     r = np.hypot(us - 100.0, vs - 100.0)
     mask = (r >= 30) & (r <= 40)  # 10 px wall
     predicted = Grasp2D((136.0, 101.0), 0.05, 30.0, 0.7)
     result = correct_grasp(predicted, TargetMask(mask, 1.0, "point"), CorrectionParams(margin_px=25.0))
-    assert result.corrected and result.reason == "wall"
-    g = result.grasp
-    assert math.dist(g.center, (135.0, 101.5)) <= 1.5  # the wall's middle on the predicted axis
-    assert abs(g.width - (11.0 + 25.0)) <= 1.5
-    assert g.angle == pytest.approx(0.05)
+    assert not result.corrected and result.reason == "centroid_in_hole"
+    assert result.grasp == predicted
 
 
 def test_l_shape_corner_grasp_changes_angle_by_at_most_the_threshold():
