@@ -1,13 +1,15 @@
 """Render ``executive eval`` results.json files as the Markdown tables of docs/results.md, beside the paper's figures.
 
-A long evaluation may run one scene type per command (``--scenes cluttered``, ...): give every results.json
-and the scenes are rendered as one table. Trials are seeded per scene, category and trial number, so the
+A long evaluation may run one scene type per command (``--scenes cluttered``, ...) or one column
+(``--only-corrected``, ``--no-correction``): give every results.json (or results.json.gz) and they are
+rendered as one table. Trials are seeded per scene, category and trial number, so the
 split runs hold the same trials as one run of all scenes.
 
 Usage: python benchmarks/results_markdown.py eval_out/results.json [more/results.json ...] > table.md
 """
 from __future__ import annotations
 
+import gzip
 import json
 import sys
 
@@ -51,19 +53,33 @@ def render(data: dict) -> str:
 
 
 def merge(runs: list[dict]) -> dict:
-    """One results dict from runs of different scene types, scenes in the paper's order."""
-    tables: dict = {}
-    for run in runs:
-        for scene, modes in run["table"].items():
-            if scene in tables:
-                sys.exit(f"scene '{scene}' is in more than one results file: give each scene's results once")
-            tables[scene] = modes
+    """One results dict from runs of parts of the table: its tables summarised again from all their trials.
+
+    Runs may split the table by scene type (``--scenes cluttered``) or by column (``--only-corrected`` beside
+    ``--no-correction``); a trial given twice is an error.
+    """
+    from executive.evaluation import TrialResult, TrialSpec, summarise
+
+    trials = [trial for run in runs for trial in run["trials"]]
+    seen = set()
+    for trial in trials:
+        spec = trial["spec"]
+        key = (spec["scene"], spec["mode"], spec["category"], spec["correction"], spec["scene_seed"])
+        if key in seen:
+            sys.exit(f"trial {key} is in more than one results file: give each trial once")
+        seen.add(key)
+    results = [TrialResult(**{**trial, "spec": TrialSpec(**trial["spec"])}) for trial in trials]
     order = ("single", "cluttered", "stacked")
-    return {"table": {scene: tables[scene] for scene in sorted(tables, key=order.index)},
-            "trials": [trial for run in runs for trial in run["trials"]]}
+    table = summarise(sorted(results, key=lambda r: order.index(r.spec.scene)))
+    return {"table": table, "trials": trials}
+
+
+def load(path: str) -> dict:
+    with (gzip.open(path, "rt") if path.endswith(".gz") else open(path)) as f:
+        return json.load(f)
 
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         sys.exit(__doc__.strip().splitlines()[-1])
-    print(render(merge([json.loads(open(path).read()) for path in sys.argv[1:]])))
+    print(render(merge([load(path) for path in sys.argv[1:]])))
