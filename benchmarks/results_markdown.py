@@ -58,7 +58,7 @@ def merge(runs: list[dict]) -> dict:
     Runs may split the table by scene type (``--scenes cluttered``) or by column (``--only-corrected`` beside
     ``--no-correction``); a trial given twice is an error.
     """
-    from executive.evaluation import TrialResult, TrialSpec, summarise
+    from executive.evaluation import summarise, trial_result
 
     trials = [trial for run in runs for trial in run["trials"]]
     seen = set()
@@ -68,7 +68,7 @@ def merge(runs: list[dict]) -> dict:
         if key in seen:
             sys.exit(f"trial {key} is in more than one results file: give each trial once")
         seen.add(key)
-    results = [TrialResult(**{**trial, "spec": TrialSpec(**trial["spec"])}) for trial in trials]
+    results = [trial_result(trial) for trial in trials]
     order = ("single", "cluttered", "stacked")
     table = summarise(sorted(results, key=lambda r: order.index(r.spec.scene)))
     return {"table": table, "trials": trials}

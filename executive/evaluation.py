@@ -59,7 +59,7 @@ class TrialResult:
     attempts: int = 0
     robot_s: float = 0.0
     timings_ms: dict = field(default_factory=dict)
-    corrections: list = field(default_factory=list)  # the correction's reason per attempt (corrected trials)
+    corrections: list = field(default_factory=list)  # the correction's reason per candidate corrected, all attempts
 
 
 def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(True, False)) -> list[TrialSpec]:
@@ -212,6 +212,30 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         stack.close()
 
 
+def trial_result(data: dict) -> TrialResult:
+    """A TrialResult from its ``asdict`` form (results.json's trials, trials.jsonl's lines)."""
+    return TrialResult(**{**data, "spec": TrialSpec(**data["spec"])})
+
+
+def append_journal(path: Path, result: TrialResult) -> None:
+    """One line per finished trial, so an interrupted evaluation keeps what it measured (see ``read_journal``)."""
+    with open(path, "a") as f:
+        f.write(json.dumps(asdict(result)) + "\n")
+
+
+def read_journal(path: Path) -> dict[TrialSpec, TrialResult]:
+    """The trials a journal holds, by spec; a line cut off by an interrupted run is ignored."""
+    done: dict[TrialSpec, TrialResult] = {}
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                result = trial_result(json.loads(line))
+            except (ValueError, TypeError, KeyError):
+                continue
+            done[result.spec] = result
+    return done
+
+
 def _unjudged(spec, reason, instruction, detection_correct=None) -> TrialResult:
     return TrialResult(spec, False, reason, False, False, 0.0, False, instruction, detection_correct)
 
@@ -254,6 +278,8 @@ def run_trials(specs, workers: int, weights=None, detector_weights=None, tree_fi
     raw_tree_file = raw_tree_file or TREE_FILE.with_name("grasp_cycle_no_correction.xml")
     init_args = (weights, detector_weights, tree_file, raw_tree_file)
     results: list[TrialResult] = []
+    if not specs:
+        return results
     if workers <= 1:
         _init_worker(*init_args)
         for spec in specs:

@@ -11,7 +11,7 @@ Kinds (field ``event``):
   ``robot_s`` (robot clock) and on failure its ``reason`` code.
 - ``result``: one per accepted grasp instruction: ``success``, ``reason``,
   ``attempts``, ``raw_grasp`` / ``corrected_grasp`` (pixels and base frame),
-  ``corrections`` (the correction's reason code per attempt that reached it),
+  ``corrections`` (the correction's reason code for each grasp candidate it was given, over all attempts),
   ``timings_ms`` (wall-clock ms per stage, summed over retries).
 
 Every event carries ``t``, the robot clock in seconds. The log goes to stdout

@@ -7,6 +7,7 @@ import os
 import platform
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 NAME = "eval"
@@ -43,12 +44,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weights", type=Path, help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
     parser.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default: eval_out)")
+    parser.add_argument("--resume", action="store_true",
+                        help="keep the trials that OUT/trials.jsonl holds from an interrupted run of the same "
+                             "command and run only the others")
 
 
 def run(args: argparse.Namespace) -> int:
     from executive.errors import UserError
-    from executive.evaluation import (failures, format_tables, progress_bar, run_trials, summarise, trial_specs,
-                                      write_outputs)
+    from executive.evaluation import (append_journal, failures, format_tables, progress_bar, read_journal,
+                                      run_trials, summarise, trial_specs, write_outputs)
     from hardware.sim import CATEGORIES
 
     categories = tuple(CATEGORIES)
@@ -65,14 +69,31 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
     corrections = (False,) if args.no_correction else (True,) if args.only_corrected else (True, False)
     specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections)
+    # Every finished trial goes to the journal at once: an evaluation of hours keeps what it measured when
+    # it is interrupted, and --resume runs only the rest (a trial is a pure function of its spec).
+    args.out.mkdir(parents=True, exist_ok=True)
+    journal = args.out / "trials.jsonl"
+    wanted = set(specs)
+    kept = {spec: result for spec, result in read_journal(journal).items() if spec in wanted} if args.resume else {}
+    journal.write_text("".join(json.dumps(asdict(r)) + "\n" for r in kept.values()))
+    if kept:
+        print(f"resuming: {len(kept)} of {len(specs)} trials kept from {journal}", file=sys.stderr)
+
+    def progress(done, total, result):
+        append_journal(journal, result)
+        progress_bar(done, total, result)
+
     started = time.time()
-    results = run_trials(specs, args.workers, args.weights, args.detector_weights, args.tree, args.raw_tree,
-                         progress=progress_bar)
+    todo = [spec for spec in specs if spec not in kept]
+    new = run_trials(todo, args.workers, args.weights, args.detector_weights, args.tree, args.raw_tree,
+                     progress=progress)
+    results = sorted([*kept.values(), *new], key=lambda r: r.spec.index)
     table = summarise(results)
     meta = {
         "command": " ".join(["executive"] + sys.argv[1:]),
         "scenes": list(args.scenes), "modes": list(args.modes), "categories": list(categories),
         "trials": args.trials, "seed": args.seed, "workers": args.workers, "corrections": list(corrections),
+        "resumed_trials": len(kept),
         "wall_s": round(time.time() - started, 1), "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores".strip(),
     }

@@ -97,3 +97,42 @@ def test_a_scene_that_cannot_be_built_is_a_failed_trial_not_the_end_of_the_evalu
     result = run_trial(TrialSpec(0, "stacked", "click", "dinosaur", True, 203018, click_seed=0))
     assert not result.success and result.reason == "scene_error"
     assert "203018" in result.instruction["error"]
+
+
+def _finished(spec, success: bool):
+    from executive.evaluation import TrialResult
+
+    return TrialResult(spec, success, "" if success else "grasp_slipped", success, success, 2.5 if success else 0.0,
+                       success, {"op": "click"}, attempts=1, corrections=["corrected"] if spec.correction else [])
+
+
+def test_the_journal_gives_back_every_whole_line_and_ignores_one_cut_off(tmp_path):
+    from executive.evaluation import append_journal, read_journal
+
+    specs = trial_specs(("single",), ("click",), ("box",), trials=2, seed=0)
+    journal = tmp_path / "trials.jsonl"
+    for spec in specs[:3]:
+        append_journal(journal, _finished(spec, spec.index != 1))
+    with open(journal, "a") as f:
+        f.write('{"spec": {"index": 3, "scene"')  # the run was killed while writing
+    done = read_journal(journal)
+    assert list(done) == specs[:3]
+    assert [r.success for r in done.values()] == [True, False, True]
+    assert done[specs[0]].corrections == ["corrected"]
+
+
+def test_resume_keeps_the_journals_trials_and_runs_only_the_others(tmp_path):
+    from executive.cli import main
+    from executive.evaluation import append_journal
+
+    argv = ["eval", "--scenes", "single", "--modes", "click", "--categories", "box", "--trials", "1",
+            "--out", str(tmp_path)]
+    specs = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0)
+    other = trial_specs(("single",), ("click",), ("lemon",), trials=1, seed=0)[0]  # not part of this command
+    for spec in (*specs, other):
+        append_journal(tmp_path / "trials.jsonl", _finished(spec, spec.correction))
+    assert main(argv + ["--resume"]) == 0  # both trials are in the journal: nothing runs
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert [t["success"] for t in data["trials"]] == [True, False]
+    assert data["meta"]["resumed_trials"] == 2
+    assert len((tmp_path / "trials.jsonl").read_text().splitlines()) == 2  # the lemon trial is not this run's
