@@ -33,6 +33,7 @@ class CycleRecord:
     raw_pose: Any = None  # GraspPose of the raw grasp, when lifted
     corrected_grasp: Any = None  # Grasp2D after correction (None: correction not used or degenerate)
     corrected_pose: Any = None
+    failed_grasps: list = field(default_factory=list)  # Grasp2D (raw and executed) of attempts that did not hold
     correction_reasons: list = field(default_factory=list)  # CorrectionResult.reason of each candidate corrected
     reason: str = ""  # the latest failure's reason code and message
     message: str = ""

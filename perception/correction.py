@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from perception.metric import angle_difference
 from perception.postprocess import wrap_angle
 from perception.types import Grasp2D, TargetMask
 
@@ -96,11 +97,6 @@ class CorrectionResult:
     raw: Grasp2D
     width_clipped: bool = False
     crop_touches_border: bool = False
-
-
-def _angle_difference(a: float, b: float) -> float:
-    """|a - b| modulo pi, in [0, pi/2]."""
-    return abs((a - b + math.pi / 2) % math.pi - math.pi / 2)
 
 
 def _crop_polygon(grasp: Grasp2D, params: CorrectionParams) -> np.ndarray:
@@ -180,8 +176,8 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     side = corners_box[1] - corners_box[0]
     first_axis = math.atan2(float(side[1]), float(side[0]))
     candidates = [wrap_angle(first_axis), wrap_angle(first_axis + math.pi / 2)]
-    rect_angle = min(candidates, key=lambda a: _angle_difference(a, grasp.angle))
-    angle_kept = math.degrees(_angle_difference(rect_angle, grasp.angle)) > params.angle_threshold_deg
+    rect_angle = min(candidates, key=lambda a: angle_difference(a, grasp.angle))
+    angle_kept = math.degrees(angle_difference(rect_angle, grasp.angle)) > params.angle_threshold_deg
     angle = wrap_angle(grasp.angle) if angle_kept else rect_angle
 
     direction = np.array([math.cos(angle), math.sin(angle)])

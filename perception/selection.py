@@ -1,15 +1,21 @@
 """Mask-guided grasp selection (the seed paper's step 3): the best grasps of quality x target mask."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from perception.errors import PerceptionError
+from perception.metric import angle_difference
 from perception.postprocess import find_peaks, grasp_at
 from perception.types import Grasp2D, GraspMaps, TargetMask
 
 # Candidates closer than this are the same grasp; small enough that a 3 cm object
 # (about 25 px in the workcell camera) still yields several fallbacks.
 SELECTION_MIN_DISTANCE_PX = 8
+# A candidate this close to a grasp that already failed in the cycle repeats it: about 1.5 cm and 20 degrees.
+TRIED_RADIUS_PX = 12.0
+TRIED_ANGLE_RAD = math.radians(20.0)
 
 
 def mask_array(mask: TargetMask | np.ndarray, shape: tuple[int, int]) -> np.ndarray:
@@ -41,3 +47,20 @@ def select_grasps(maps: GraspMaps, mask: TargetMask | np.ndarray, k: int = 5,
                                                   f"v {v0}..{v1 - 1}): is the target inside the network's crop?")
     peaks = find_peaks(masked, min_distance=min_distance, threshold=0.0, max_peaks=k)
     return [grasp_at(maps, int(u + u0), int(v + v0), quality=masked[v, u]) for u, v in peaks]
+
+
+
+def repeats(grasp: Grasp2D, tried: list[Grasp2D], radius_px: float = TRIED_RADIUS_PX,
+            angle_rad: float = TRIED_ANGLE_RAD) -> bool:
+    """Whether ``grasp`` is one of ``tried`` again: centre within ``radius_px`` and axis within ``angle_rad``."""
+    return any(math.dist(grasp.center, old.center) <= radius_px and angle_difference(grasp.angle, old.angle) <= angle_rad
+               for old in tried)
+
+
+def tried_last(candidates: list[Grasp2D], tried: list[Grasp2D]) -> list[Grasp2D]:
+    """``candidates`` with those that repeat a grasp in ``tried`` moved to the end, each group in its order.
+
+    A retry after a failed grasp sees an object that has often hardly moved; the network's best candidate is
+    then the grasp that just failed.
+    """
+    return [g for g in candidates if not repeats(g, tried)] + [g for g in candidates if repeats(g, tried)]

@@ -6,7 +6,7 @@
   attempts) under a cancel guard, place the object and report. Each stage has
   its matching recovery:
     Perceive      -> re-perceive (camera gave no frame, network error)
-    CorrectPose   -> the raw grasp when the correction is degenerate
+    CorrectPose   -> the raw grasp when the correction is degenerate or repeats a grasp that failed
     Plan (IK)     -> the next grasp candidate when the pose is unreachable or a finger would land on a neighbour
     GraspVerify   -> (holds the lifted object 2 s, the paper's criterion, then asks the gripper)
                      open, retreat, then the attempt fails and is retried

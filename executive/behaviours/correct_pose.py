@@ -15,6 +15,7 @@ from hardware.types import RGBDFrame
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
 from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp, pixels_for_distance
+from perception.selection import repeats
 from perception.types import Grasp2D, GraspPose, TargetMask
 
 REFERENCE_WIDTH_PX = 640  # image width the correction's pixel margin is given for
@@ -65,7 +66,9 @@ class _PoseStage(StageBehaviour):
 
 
 class CorrectPose(_PoseStage):
-    """Fails with the correction's reason when it is degenerate (no correction made), so the raw grasp can take over."""
+    """Fails with the correction's reason when it is degenerate (no correction made), or with
+    ``repeats_failed_grasp`` when the corrected grasp is one that already failed in this cycle, so the raw
+    grasp can take over."""
 
     STAGE = "correct_pose"
     INPUT_PORTS = _INPUTS
@@ -94,11 +97,15 @@ class CorrectPose(_PoseStage):
     def _finish(self, outcome) -> Status:
         result, pose, raw_pose = outcome
         cycle = self.stack.cycle
+        # Different candidates often correct to the same centroid: after that grasp failed, the network's own
+        # grasp gets its chance.
+        repeated = pose is not None and cycle is not None and repeats(result.grasp, cycle.failed_grasps)
+        reason = "repeats_failed_grasp" if repeated else result.reason
         if cycle is not None:
             cycle.raw_grasp, cycle.raw_pose = self._raw, raw_pose
-            cycle.correction_reasons.append(result.reason)
-        if pose is None:
-            return self.fail(result.reason or "correction_degenerate", f"grasp correction not applied: {result.reason}")
+            cycle.correction_reasons.append(reason)
+        if pose is None or repeated:
+            return self.fail(reason or "correction_degenerate", f"grasp correction not applied: {reason}")
         if cycle is not None:
             cycle.corrected_grasp, cycle.corrected_pose = result.grasp, pose
         self._write(result.grasp, pose)

@@ -26,6 +26,12 @@ class GraspVerify(StageBehaviour):
     def initialise(self) -> None:
         self._t0 = self.stack.robot.now()
 
+    def fail(self, reason: str, message: str = "") -> Status:
+        cycle = self.stack.cycle
+        if cycle is not None:  # the next attempt tries these last (SelectTarget, CorrectPose)
+            cycle.failed_grasps += [g for g in (cycle.raw_grasp, cycle.corrected_grasp) if g is not None]
+        return super().fail(reason, message)
+
     def update(self) -> Status:
         waited = self.stack.robot.now() - self._t0
         if waited < self.get_input("settle_s"):

@@ -13,7 +13,7 @@ from perception.errors import PerceptionError
 from perception.lift import pixels_for_distance
 from perception.preprocess import CropTransform
 from perception.segmentation import BoxPrompt, PointPrompt
-from perception.selection import select_grasps
+from perception.selection import select_grasps, tried_last
 from perception.types import GraspMaps, TargetMask
 
 TARGET_CROP_MARGIN_PX = 8  # the target's outline needs context around it for the network's maps
@@ -34,6 +34,8 @@ def search_points(centre: tuple[float, float], radius_px: float, width: int, hei
 
 class SelectTarget(StageBehaviour):
     """Outputs the target mask, up to ``k`` grasp candidates inside it (best first) and candidate index 0.
+
+    Candidates that repeat a grasp which already failed in this cycle come last.
 
     Fails with the perception reason: ``no_object_at_point`` (a click on the
     table), ``target_not_found`` (category not detected), or
@@ -62,19 +64,21 @@ class SelectTarget(StageBehaviour):
     }
 
     def initialise(self) -> None:
-        last_seen = self.stack.cycle.mask if self.stack.cycle is not None else None
+        cycle = self.stack.cycle
         self.start_work(
             self._select, self.get_input("instruction"), self.get_input("frame"), self.get_input("maps"),
-            self.get_input("k"), last_seen,
+            self.get_input("k"), cycle.mask if cycle is not None else None,
+            list(cycle.failed_grasps) if cycle is not None else [],
         )
 
-    def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int, last_seen: TargetMask | None):
+    def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int, last_seen: TargetMask | None,
+                failed: list):
         if instruction.op == "click":
             mask = self._clicked_target(instruction, frame, last_seen)
         else:
             box = find_category(self.stack.detector.detect(frame), instruction.category).box
             mask = self.stack.segment(frame, BoxPrompt(*box))
-        return mask, select_grasps(self._maps_covering(frame, maps, mask), mask, k=k)
+        return mask, tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
         """``maps`` when the network's view held the whole target, else the network again on a crop of the

@@ -166,6 +166,34 @@ def test_slipped_grasp_opens_retreats_and_retries(make_harness):
     assert stages[-2:] == ["GraspVerify", "Place"]
 
 
+def test_a_retry_tries_the_grasp_that_slipped_last(make_harness):
+    from perception.selection import repeats
+
+    slipped = []
+
+    def wrap(stack):
+        gripper = SlippingGripper(stack.robot.gripper, slips=1)
+        status = gripper.status
+
+        def recording_status():
+            reply = status()
+            if gripper.reported and not slipped:
+                cycle = stack.cycle
+                slipped.append(cycle.corrected_grasp or cycle.raw_grasp)
+            return reply
+
+        gripper.status = recording_status
+        stack.robot.gripper = gripper
+
+    h = make_harness(wrap=wrap)
+    h.send(h.click_on())
+    result = h.until_result(1, max_ticks=6000)
+
+    assert result["success"] and result["attempts"] == 2, result
+    second = (result["corrected_grasp"] or result["raw_grasp"])["pixels"]
+    assert slipped and not repeats(Grasp2D((second["u"], second["v"]), second["angle"], second["width"], 0.0), slipped)
+
+
 def test_retries_exhausted_reports_failure_with_reason(make_harness):
     def wrap(stack):
         stack.robot.gripper = SlippingGripper(stack.robot.gripper, slips=99)
