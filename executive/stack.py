@@ -34,7 +34,7 @@ class CycleRecord:
     corrected_grasp: Any = None  # Grasp2D after correction (None: correction not used or degenerate)
     corrected_pose: Any = None
     failed_grasps: list = field(default_factory=list)  # Grasp2D (raw and executed) of attempts that did not hold
-    correction_reasons: list = field(default_factory=list)  # CorrectionResult.reason of each candidate corrected
+    correction_reasons: list = field(default_factory=list)  # per candidate: CorrectionResult.reason or repeats_failed_grasp
     reason: str = ""  # the latest failure's reason code and message
     message: str = ""
     timings_ms: dict = field(default_factory=dict)  # stage -> wall ms, summed over retries

@@ -7,7 +7,6 @@ import os
 import platform
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 
 NAME = "eval"
@@ -75,7 +74,9 @@ def run(args: argparse.Namespace) -> int:
     journal = args.out / "trials.jsonl"
     wanted = set(specs)
     kept = {spec: result for spec, result in read_journal(journal).items() if spec in wanted} if args.resume else {}
-    journal.write_text("".join(json.dumps(asdict(r)) + "\n" for r in kept.values()))
+    journal.write_text("")
+    for result in kept.values():
+        append_journal(journal, result)
     if kept:
         print(f"resuming: {len(kept)} of {len(specs)} trials kept from {journal}", file=sys.stderr)
 
