@@ -49,7 +49,6 @@ def select_grasps(maps: GraspMaps, mask: TargetMask | np.ndarray, k: int = 5,
     return [grasp_at(maps, int(u + u0), int(v + v0), quality=masked[v, u]) for u, v in peaks]
 
 
-
 def repeats(grasp: Grasp2D, tried: list[Grasp2D], radius_px: float = TRIED_RADIUS_PX,
             angle_rad: float = TRIED_ANGLE_RAD) -> bool:
     """Whether ``grasp`` is one of ``tried`` again: centre within ``radius_px`` and axis within ``angle_rad``."""
@@ -63,4 +62,5 @@ def tried_last(candidates: list[Grasp2D], tried: list[Grasp2D]) -> list[Grasp2D]
     A retry after a failed grasp sees an object that has often hardly moved; the network's best candidate is
     then the grasp that just failed.
     """
-    return [g for g in candidates if not repeats(g, tried)] + [g for g in candidates if repeats(g, tried)]
+    repeated = [repeats(g, tried) for g in candidates]
+    return [g for g, r in zip(candidates, repeated) if not r] + [g for g, r in zip(candidates, repeated) if r]
