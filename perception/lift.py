@@ -220,18 +220,23 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
 
     Raises PerceptionError("no_depth") when there is no depth near the centre,
-    ("bad_grasp") for a centre outside the image, ("bad_mask") for a mask of another size.
+    ("bad_grasp") for a centre outside the image or a grasp without width, ("bad_mask") for a mask of
+    another size.
     """
+    # The width map is clipped at 0: such a grasp opens the fingers nowhere, and the planner would refuse it.
+    if not grasp.width > 0:
+        raise PerceptionError("bad_grasp", f"grasp at ({grasp.center[0]:.0f}, {grasp.center[1]:.0f}) has width "
+                                           f"{grasp.width:.1f} px: the fingers would not open; try another grasp")
     m = _mask_of(mask, frame.depth.shape)
     z_cam = centre_depth(frame, grasp.center, m, params)
     u, v = grasp.center
     top = back_project(frame, u, v, z_cam)
 
-    half = max(grasp.width, 1.0) / 2.0
+    half = grasp.width / 2.0
     du, dv = math.cos(grasp.angle) * half, math.sin(grasp.angle) * half
     ends = back_project(frame, np.array([u - du, u + du]), np.array([v - dv, v + dv]), z_cam)
     closing = ends[1] - ends[0]
-    opening = float(np.linalg.norm(closing)) if grasp.width > 0 else 0.0
+    opening = float(np.linalg.norm(closing))
     closing[2] = 0.0
     norm = float(np.linalg.norm(closing))
     if norm < 1e-9:

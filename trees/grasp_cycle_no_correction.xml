@@ -45,7 +45,7 @@
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
                     mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}"/>
       <RecoveryNode name="PlanOrNextCandidate" retries="4"
-                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked">
+                    recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked,bad_grasp">
         <Sequence name="PoseAndPlan" memory="true">
           <UseRawGrasp name="RawGrasp" frame="{frame}" mask="{mask}" candidates="{candidates}"
                        candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>

@@ -88,6 +88,16 @@ def test_pixels_for_distance_matches_the_camera_scale(scene):
     assert info.value.reason == "bad_grasp"
 
 
+def test_a_grasp_without_width_is_refused_as_a_bad_grasp(scene):
+    """The width map is clipped at 0; an opening of 0 m used to reach the planner, which refused it."""
+    frame, box = scene
+    u, v, _ = project(frame, (*CENTRE_XY, 0.05))
+    with pytest.raises(PerceptionError) as info:
+        lift_grasp(Grasp2D((u, v), 0.0, 0.0, 0.9), frame, box)
+    assert info.value.reason == "bad_grasp"
+    assert lift_grasp(Grasp2D((u, v), 0.0, 2.0, 0.9), frame, box).opening > 0
+
+
 def test_an_object_lying_on_another_is_grasped_above_the_lower_one_and_placed_by_its_centre():
     """The stacked scene where the table-based support sent the fingers 1 cm into the box underneath."""
     import pybullet
