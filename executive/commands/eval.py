@@ -7,6 +7,7 @@ import os
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 NAME = "eval"
@@ -44,8 +45,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
     parser.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default: eval_out)")
     parser.add_argument("--resume", action="store_true",
-                        help="keep the trials that OUT/trials.jsonl holds from an interrupted run of the same "
-                             "command and run only the others")
+                        help="keep the trials that OUT/trials.jsonl holds from an earlier run (interrupted, or of "
+                             "fewer --trials or other --categories) and run only the others")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -72,8 +73,15 @@ def run(args: argparse.Namespace) -> int:
     # it is interrupted, and --resume runs only the rest (a trial is a pure function of its spec).
     args.out.mkdir(parents=True, exist_ok=True)
     journal = args.out / "trials.jsonl"
-    wanted = set(specs)
-    kept = {spec: result for spec, result in read_journal(journal).items() if spec in wanted} if args.resume else {}
+    # A trial's place in the run (its index) depends on the run's size; its scene and click seeds do not, so
+    # a larger run keeps a smaller one's trials.
+    by_seeds = {replace(spec, index=0): spec for spec in specs}
+    kept = {}
+    if args.resume:
+        for spec, result in read_journal(journal).items():
+            mine = by_seeds.get(replace(spec, index=0))
+            if mine is not None:
+                kept[mine] = replace(result, spec=mine)
     journal.write_text("")
     for result in kept.values():
         append_journal(journal, result)

@@ -136,3 +136,20 @@ def test_resume_keeps_the_journals_trials_and_runs_only_the_others(tmp_path):
     assert [t["success"] for t in data["trials"]] == [True, False]
     assert data["meta"]["resumed_trials"] == 2
     assert len((tmp_path / "trials.jsonl").read_text().splitlines()) == 2  # the lemon trial is not this run's
+
+
+def test_resume_keeps_the_trials_of_a_run_of_other_size_by_their_seeds(tmp_path):
+    """A 25-trial run grows into a 50-trial one: a trial's index changes with the run, its seeds do not."""
+    from executive.cli import main
+    from executive.evaluation import append_journal
+
+    earlier = trial_specs(("single",), ("click",), ("box", "lemon"), trials=1, seed=0)
+    for spec in earlier:
+        append_journal(tmp_path / "trials.jsonl", _finished(spec, spec.category == "lemon" and spec.correction))
+    argv = ["eval", "--scenes", "single", "--modes", "click", "--categories", "lemon", "--trials", "1",
+            "--out", str(tmp_path), "--resume"]
+    assert main(argv) == 0  # the lemon trials were run as indices 2 and 3: nothing runs
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert [(t["spec"]["index"], t["spec"]["category"], t["success"]) for t in data["trials"]] == \
+        [(0, "lemon", True), (1, "lemon", False)]
+    assert data["meta"]["resumed_trials"] == 2
