@@ -46,7 +46,9 @@ def test_executive_run_on_the_kinova_backend_picks_an_object(tmp_path):
         assert len(results) == 1 and results[0]["success"], results
         end = server.on_sim(lambda: server.cell.object_pose(target))[:3, 3]
         assert np.linalg.norm(end[:2] - start[:2]) > 0.15  # carried to the drop zone
-        deadline = time.monotonic() + 5.0
+        # The server's thread handles in/stop after the client has exited; on 2 cores shared with an evaluation
+        # that took more than 5 s once.
+        deadline = time.monotonic() + 20.0
         while not server.api_stopped and time.monotonic() < deadline:
             time.sleep(0.05)
         assert server.api_stopped  # the run ended with the arm stopped through in/stop
