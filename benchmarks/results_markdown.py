@@ -61,14 +61,12 @@ def merge(runs: list[dict]) -> dict:
     from executive.evaluation import summarise, trial_result
 
     trials = [trial for run in runs for trial in run["trials"]]
-    seen = set()
-    for trial in trials:
-        spec = trial["spec"]
-        key = (spec["scene"], spec["mode"], spec["category"], spec["correction"], spec["scene_seed"])
-        if key in seen:
-            sys.exit(f"trial {key} is in more than one results file: give each trial once")
-        seen.add(key)
     results = [trial_result(trial) for trial in trials]
+    seen = set()
+    for result in results:
+        if result.spec.trial in seen:
+            sys.exit(f"trial {result.spec.trial} is in more than one results file: give each trial once")
+        seen.add(result.spec.trial)
     order = ("single", "cluttered", "stacked")
     table = summarise(sorted(results, key=lambda r: order.index(r.spec.scene)))
     return {"table": table, "trials": trials}

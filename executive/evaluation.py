@@ -19,7 +19,7 @@ import csv
 import json
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -43,6 +43,11 @@ class TrialSpec:
     correction: bool
     scene_seed: int
     click_seed: int
+
+    @property
+    def trial(self) -> "TrialSpec":
+        """The same trial at index 0: its place in a run depends on the run's size, its seeds do not."""
+        return replace(self, index=0)
 
 
 @dataclass

@@ -272,4 +272,4 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     if m is not None and m.any():
         vs, us = np.nonzero(m)
         target_center = back_project(frame, us.mean(), vs.mean(), z_cam)
-    return GraspPose(T, float(min(max(opening, 0.0), max_opening)), target_center)
+    return GraspPose(T, float(min(opening, max_opening)), target_center)

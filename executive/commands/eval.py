@@ -73,13 +73,12 @@ def run(args: argparse.Namespace) -> int:
     # it is interrupted, and --resume runs only the rest (a trial is a pure function of its spec).
     args.out.mkdir(parents=True, exist_ok=True)
     journal = args.out / "trials.jsonl"
-    # A trial's place in the run (its index) depends on the run's size; its scene and click seeds do not, so
-    # a larger run keeps a smaller one's trials.
-    by_seeds = {replace(spec, index=0): spec for spec in specs}
+    # Matched by TrialSpec.trial, so a larger run keeps a smaller one's trials.
+    by_trial = {spec.trial: spec for spec in specs}
     kept = {}
     if args.resume:
         for spec, result in read_journal(journal).items():
-            mine = by_seeds.get(replace(spec, index=0))
+            mine = by_trial.get(spec.trial)
             if mine is not None:
                 kept[mine] = replace(result, spec=mine)
     journal.write_text("")
