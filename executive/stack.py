@@ -29,6 +29,7 @@ class CycleRecord:
     attempts: int = 0
     frame: Any = None  # RGBDFrame of the latest perception
     mask: Any = None  # TargetMask
+    target_colour: Any = None  # perception.appearance colour signature of that mask, to follow the target on a retry
     raw_grasp: Any = None  # Grasp2D from the network, before correction
     raw_pose: Any = None  # GraspPose of the raw grasp, when lifted
     corrected_grasp: Any = None  # Grasp2D after correction (None: correction not used or degenerate)

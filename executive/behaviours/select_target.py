@@ -8,6 +8,7 @@ from py_trees.ports import PortInformation
 from executive.behaviours.base import StageBehaviour, StageError
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
+from perception.appearance import colour_signature, same_colour
 from perception.detector import find_category
 from perception.errors import PerceptionError
 from perception.lift import pixels_for_distance
@@ -17,6 +18,7 @@ from perception.selection import select_grasps, tried_last
 from perception.types import GraspMaps, TargetMask
 
 TARGET_CROP_MARGIN_PX = 8  # the target's outline needs context around it for the network's maps
+MIN_FOLLOWED_AREA = 0.2  # of the pixels it had when last seen: a dropped object may lie on its side, but not vanish
 
 
 def search_points(centre: tuple[float, float], radius_px: float, width: int, height: int, step_px: float = 4.0):
@@ -41,10 +43,13 @@ class SelectTarget(StageBehaviour):
     table), ``target_not_found`` (category not detected), or
     ``no_grasp_in_mask`` (the network proposes nothing inside the mask).
 
-    A click names a pixel, but a retried attempt may follow a dropped object
-    that has moved: then, if the click misses, the target is looked for
-    around where it was last seen (the previous mask's centroid, within
-    ``search_radius_m``), nearest first.
+    A click names a pixel, but a retried attempt must follow the object the
+    user pointed at, which a failed grasp may have dropped elsewhere: when the
+    click misses, or lands on an object of other colours (the one the target
+    lay on), the target is looked for around where it was last seen (the
+    previous mask's centroid, within ``search_radius_m``), nearest first, as
+    the object of the colours it had; when it is not there the cycle ends with
+    ``no_object_at_point`` rather than grasp another object.
     """
 
     STAGE = "select_target"
@@ -68,17 +73,19 @@ class SelectTarget(StageBehaviour):
         self.start_work(
             self._select, self.get_input("instruction"), self.get_input("frame"), self.get_input("maps"),
             self.get_input("k"), cycle.mask if cycle is not None else None,
+            cycle.target_colour if cycle is not None else None,
             list(cycle.failed_grasps) if cycle is not None else [],
         )
 
     def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int, last_seen: TargetMask | None,
-                failed: list):
+                last_colour: np.ndarray | None, failed: list):
         if instruction.op == "click":
-            mask = self._clicked_target(instruction, frame, last_seen)
+            mask = self._clicked_target(instruction, frame, last_seen, last_colour)
         else:
             box = find_category(self.stack.detector.detect(frame), instruction.category).box
             mask = self.stack.segment(frame, BoxPrompt(*box))
-        return mask, tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
+        candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
+        return mask, colour_signature(frame, mask.mask) if mask.mask.any() else None, candidates
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
         """``maps`` when the network's view held the whole target, else the network again on a crop of the
@@ -94,33 +101,55 @@ class SelectTarget(StageBehaviour):
         target_crop = CropTransform.covering(region, (frame.height, frame.width), min_size=crop.size)
         return self.stack.grasp_net.predict(frame, target_crop)
 
-    def _clicked_target(self, instruction: Instruction, frame: RGBDFrame, last_seen: TargetMask | None) -> TargetMask:
+    def _clicked_target(self, instruction: Instruction, frame: RGBDFrame, last_seen: TargetMask | None,
+                        last_colour: np.ndarray | None) -> TargetMask:
+        """The object under the click; on a retry (``last_seen``), the object of ``last_colour`` nearest to
+        where it was last seen."""
+        def is_target(mask: TargetMask) -> bool:
+            # A sliver of it (a leg beside something that hides the rest) gives no grasp worth a try.
+            return (mask.mask.sum() >= MIN_FOLLOWED_AREA * last_seen.mask.sum()
+                    and same_colour(colour_signature(frame, mask.mask), last_colour))
+
+        u, v = instruction.u, instruction.v
         try:
-            return self.stack.segment(frame, PointPrompt(instruction.u, instruction.v))
+            mask = self.stack.segment(frame, PointPrompt(u, v))
         except PerceptionError as exc:
-            if exc.reason != "no_object_at_point" or last_seen is None or not last_seen.mask.any():
+            if exc.reason != "no_object_at_point" or last_seen is None or last_colour is None:
                 raise
-            missed = exc
+            missed, rejected = exc, np.zeros(last_seen.mask.shape, dtype=bool)
+        else:
+            if last_seen is None or last_colour is None or is_target(mask):
+                return mask
+            missed = PerceptionError("no_object_at_point", f"the object at ({u}, {v}) is not the one clicked before, "
+                                                           "which has moved out of reach of the search: click it again")
+            rejected = mask.mask.copy()
         vs, us = np.nonzero(last_seen.mask)
         centre = (float(us.mean()), float(vs.mean()))
         radius_px = pixels_for_distance(frame, centre, self.get_input("search_radius_m"), last_seen)
-        for u, v in search_points(centre, radius_px, frame.width, frame.height):
+        for su, sv in search_points(centre, radius_px, frame.width, frame.height):
+            # An object already segmented and refused would be segmented again from each of its pixels.
+            if rejected[sv, su]:
+                continue
             try:
-                return self.stack.segment(frame, PointPrompt(u, v))
+                mask = self.stack.segment(frame, PointPrompt(su, sv))
             except PerceptionError as exc:
                 if exc.reason != "no_object_at_point":
                     raise
+                continue
+            if is_target(mask):
+                return mask
+            rejected |= mask.mask
         raise missed
 
     def update(self) -> Status:
         if not self.work_done():
             return Status.RUNNING
         try:
-            mask, candidates = self.work_result()
+            mask, colour, candidates = self.work_result()
         except StageError as exc:
             return self.fail(exc.reason, str(exc))
         if self.stack.cycle is not None:
-            self.stack.cycle.mask = mask
+            self.stack.cycle.mask, self.stack.cycle.target_colour = mask, colour
         if not candidates:
             return self.fail("no_grasp_in_mask", "the grasp network proposes no grasp inside the target mask")
         self._set_output("mask", mask)

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hardware.robot_description import load_description
 from hardware.types import GripperStatus, MotionState, RGBDFrame
 from motion.errors import PlanningError
 from motion.planning import PickPlacePlan
@@ -207,6 +208,87 @@ def test_retries_exhausted_reports_failure_with_reason(make_harness):
     assert result["attempts"] == 3
     assert finished_stages(h, 1).count("GraspVerify") == 3
     assert "Place" not in finished_stages(h, 1)
+
+
+class DroppingGripper(SlippingGripper):
+    """Slips once; as it opens, the held object lands on the table ``offset`` (m, base x and y) from the
+    object it lay on, as a dropped object may."""
+
+    def __init__(self, gripper, sim, offset):
+        super().__init__(gripper, slips=1)
+        self.sim, self.offset = sim, offset
+
+    def open(self, width=None):
+        if self.reported:
+            target = self.sim.objects[self.sim.scene.target]
+            lift_onto_table(self.sim, target, self.sim.object_pose(support_of(self.sim, target))[:2, 3] + self.offset)
+        super().open(width)
+
+
+def support_of(sim, obj):
+    """The object nearest below ``obj`` (the one it lies on)."""
+    xy = sim.object_pose(obj)[:2, 3]
+    return min((o for o in sim.objects if o is not obj), key=lambda o: np.linalg.norm(sim.object_pose(o)[:2, 3] - xy))
+
+
+def lift_onto_table(sim, obj, xy):
+    """Put ``obj`` upright at ``xy`` on the table, at rest."""
+    import pybullet
+
+    _, orientation = pybullet.getBasePositionAndOrientation(obj.body_id, physicsClientId=sim.client)
+    upright = pybullet.getQuaternionFromEuler([0.0, 0.0, pybullet.getEulerFromQuaternion(orientation)[2]])
+    pybullet.resetBasePositionAndOrientation(obj.body_id, [xy[0], xy[1], 0.3], upright, physicsClientId=sim.client)
+    z = pybullet.getBasePositionAndOrientation(obj.body_id, physicsClientId=sim.client)[0][2]
+    pybullet.resetBasePositionAndOrientation(obj.body_id, [xy[0], xy[1], z - sim.object_height(obj) + 0.001], upright,
+                                             physicsClientId=sim.client)
+    pybullet.resetBaseVelocity(obj.body_id, [0, 0, 0], [0, 0, 0], physicsClientId=sim.client)
+
+
+STACKED_HORSE = 200019  # the horse lies on a box; sideways (base -y) of the box the table is free
+
+
+def stacked_horse():
+    from hardware.sim import build_scene_spec
+
+    scene = build_scene_spec("stacked", STACKED_HORSE, category="horse")
+    assert scene.objects[scene.target].category == "horse"
+    return scene
+
+
+def test_a_retry_follows_the_clicked_object_off_the_one_it_lay_on(make_harness):
+    h = make_harness(scene=stacked_horse(), seed=STACKED_HORSE,
+                     wrap=lambda stack: setattr(stack.robot, "gripper", DroppingGripper(stack.robot.gripper, stack.sim, (0.0, -0.09))))
+    horse = h.sim.objects[h.sim.scene.target]
+    seen = []  # the simulation's ground-truth segmentation when each attempt had chosen its target
+    h.stack.events.listeners.append(lambda e: seen.append(h.sim.segmentation())
+                                    if e["event"] == "stage" and e["stage"] == "SelectTarget" and e["status"] == "success" else None)
+    click = h.click_on(h.sim.scene.target)
+    h.send(click)
+    result = h.until_result(1, max_ticks=8000)
+
+    # The click's pixel shows the box now; the second attempt took the horse beside it, and placed it.
+    assert result["attempts"] == 2 and result["success"], result
+    u, v = map(int, click.split()[1:])
+    assert seen[1][v, u] != horse.id
+    followed = h.snapshots["SelectTarget"]["/Attempt/mask"].mask
+    assert (seen[1][followed] == horse.id).mean() > 0.9
+    drop_zone = np.asarray(load_description().config["workcell"]["drop_zone"][:2])
+    assert np.linalg.norm(h.sim.object_pose(horse)[:2, 3] - drop_zone) < 0.1
+
+
+def test_a_retry_does_not_grasp_what_lay_under_an_object_that_is_gone(make_harness):
+    h = make_harness(scene=stacked_horse(), seed=STACKED_HORSE,
+                     wrap=lambda stack: setattr(stack.robot, "gripper", DroppingGripper(stack.robot.gripper, stack.sim, (0.0, -0.30))))
+    box = support_of(h.sim, h.sim.objects[h.sim.scene.target])
+    assert box.category == "box"
+    box_start = h.sim.object_pose(box)[:3, 3]
+    h.send(h.click_on(h.sim.scene.target))
+    result = h.until_result(1, max_ticks=8000)
+
+    assert not result["success"] and result["reason"] == "no_object_at_point", result
+    assert "not the one clicked before" in result["message"]
+    assert finished_stages(h, 1).count("Pick") == 1
+    assert np.linalg.norm(h.sim.object_pose(box)[:3, 3] - box_start) < 0.01
 
 
 class BlinkingCamera:
