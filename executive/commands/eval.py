@@ -75,14 +75,17 @@ def run(args: argparse.Namespace) -> int:
     journal = args.out / "trials.jsonl"
     # Matched by TrialSpec.trial, so a larger run keeps a smaller one's trials.
     by_trial = {spec.trial: spec for spec in specs}
-    kept = {}
+    kept, others = {}, []
     if args.resume:
         for spec, result in read_journal(journal).items():
             mine = by_trial.get(spec.trial)
             if mine is not None:
                 kept[mine] = replace(result, spec=mine)
+            else:
+                others.append(result)
     journal.write_text("")
-    for result in kept.values():
+    # The trials of a larger or other run stay in the journal: a smaller run resumed from it must not lose them.
+    for result in [*others, *kept.values()]:
         append_journal(journal, result)
     if kept:
         print(f"resuming: {len(kept)} of {len(specs)} trials kept from {journal}", file=sys.stderr)

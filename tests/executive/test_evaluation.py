@@ -135,7 +135,10 @@ def test_resume_keeps_the_journals_trials_and_runs_only_the_others(tmp_path):
     data = json.loads((tmp_path / "results.json").read_text())
     assert [t["success"] for t in data["trials"]] == [True, False]
     assert data["meta"]["resumed_trials"] == 2
-    assert len((tmp_path / "trials.jsonl").read_text().splitlines()) == 2  # the lemon trial is not this run's
+    # The lemon trial is not this run's: not in its results, but kept in the journal for the run it belongs to.
+    assert [t["spec"]["category"] for t in data["trials"]] == ["box", "box"]
+    journal = [json.loads(line) for line in (tmp_path / "trials.jsonl").read_text().splitlines()]
+    assert sorted(t["spec"]["category"] for t in journal) == ["box", "box", "lemon"]
 
 
 def test_resume_keeps_the_trials_of_a_run_of_other_size_by_their_seeds(tmp_path):
