@@ -85,7 +85,9 @@ class SelectTarget(StageBehaviour):
             box = find_category(self.stack.detector.detect(frame), instruction.category).box
             mask = self.stack.segment(frame, BoxPrompt(*box))
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
-        return mask, colour_signature(frame, mask.mask) if mask.mask.any() else None, candidates
+        # Only a retried click needs to recognise its object; a category is detected again.
+        follow = instruction.op == "click" and mask.mask.any()
+        return mask, colour_signature(frame, mask.mask) if follow else None, candidates
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
         """``maps`` when the network's view held the whole target, else the network again on a crop of the

@@ -221,7 +221,7 @@ class DroppingGripper(SlippingGripper):
     def open(self, width=None):
         if self.reported:
             target = self.sim.objects[self.sim.scene.target]
-            lift_onto_table(self.sim, target, self.sim.object_pose(support_of(self.sim, target))[:2, 3] + self.offset)
+            put_on_table(self.sim, target, self.sim.object_pose(support_of(self.sim, target))[:2, 3] + self.offset)
         super().open(width)
 
 
@@ -231,7 +231,7 @@ def support_of(sim, obj):
     return min((o for o in sim.objects if o is not obj), key=lambda o: np.linalg.norm(sim.object_pose(o)[:2, 3] - xy))
 
 
-def lift_onto_table(sim, obj, xy):
+def put_on_table(sim, obj, xy):
     """Put ``obj`` upright at ``xy`` on the table, at rest."""
     import pybullet
 
