@@ -21,10 +21,11 @@ whose weights cannot be had here):
    by a gap of a pixel or two, are joined when they lie at the object's height; for a box
    prompt, same-coloured parts at that height inside the box join as well. Objects of one
    colour that touch over a narrow neck are split at the neck.
-5. Point prompt: the object of the clicked part. Box prompt: of the objects of the parts with
-   most pixels in the box, the one whose extent matches the box best. Side walls, steep in the
-   image and therefore cut from the top by the continuity test, are taken back when they lie
-   under the object's footprint on the plane and not above its highest point.
+5. Point prompt: the object of the clicked part, less any object-sized piece that the gap rule
+   joined across table (a look-alike lying beside it, as in a cluttered scene). Box prompt: of
+   the objects of the parts with most pixels in the box, the one whose extent matches the box best.
+   Side walls, steep in the image and therefore cut from the top by the continuity test, are taken
+   back when they lie under the object's footprint on the plane and not above its highest point.
 6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
    resolution, where its pixels that lie on the table in the camera's own depth are dropped
    (the working resolution blurs the outline by a pixel or two), and the score rates how much
@@ -281,7 +282,8 @@ class Segmenter:
         """The object that part ``label`` belongs to: its parts merged, pieces split off by things
         standing on it joined, side walls taken back; several when objects of one colour touch over a neck.
         With ``box_parts`` (a flag per part: mostly inside the prompt box), parts of the object's colour and
-        height in the box join without touching it."""
+        height in the box join without touching it; without (a click), a neighbour of the object's colour
+        lying a pixel or two away is left out."""
         p = self.params
         parts = scene.parts
         growth = _Growth(parts, label)
@@ -308,6 +310,8 @@ class Segmenter:
         r = p.wall_reach
         i0, j0, i1, j1 = max(0, i - r), max(0, j - r), min(rows, i + h + r), min(cols, j + w + r)
         region = _Region(whole[i0:i1, j0:j1].astype(bool), i0, j0)
+        if box_parts is None:
+            region = self._without_gap_neighbours(scene, region, seed)
         return [self._take_walls(scene, blob) for blob in self._split_at_necks(region)]
 
     def _split_at_necks(self, region: "_Region") -> list["_Region"]:
@@ -338,6 +342,49 @@ class Segmenter:
             i, j = np.argwhere(labels == k)[0]
             blobs.append(_Region(region.mask & (nearest == nearest[i, j]), region.i0, region.j0))
         return blobs
+
+    def _without_gap_neighbours(self, scene: "_Scene", region: "_Region", seed: tuple[int, int]) -> "_Region":
+        """The clicked object without a neighbour of its colour that lies a pixel or two away.
+
+        The gap rule joins an object's own pieces across a crease or a thin dip; it joins just as well a
+        second object of the same colour lying beside the first (two bananas, two bottles of a cluttered
+        scene), and the grasp may then go to the neighbour. An object-sized piece of the mask whose
+        separation from the clicked piece is table, not something standing higher, is such a neighbour,
+        and so are the object-sized pieces beside it; pieces apart across an occluder stay. Only for a
+        click: a box prompt's box already bounds its object.
+        """
+        p = self.params
+        mask = region.mask.astype(np.uint8)
+        count, pieces, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if count <= 2:
+            return region
+        min_area = max(p.neck_min_area, p.neck_min_fraction * int(np.count_nonzero(mask)))
+        big = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= min_area]
+        if len(big) < 2:
+            return region
+        # Every pixel of the mask goes with its nearest object-sized piece (legs, tips, specks included).
+        distance = [cv2.distanceTransform((pieces != k).astype(np.uint8), cv2.DIST_L2, 3) for k in big]
+        owner = np.asarray(big)[np.argmin(distance, axis=0)]
+        clicked = int(owner[seed[0] - region.i0, seed[1] - region.j0])
+        height = scene.height[region.rows, region.cols]
+        top = float(np.percentile(height[mask.astype(bool)], 95))  # the object's top, not a speck above it
+        grown = {k: cv2.dilate((pieces == k).astype(np.uint8), self._gap_kernel).astype(bool) for k in big}
+
+        def across_table(a: int, b: int) -> bool:
+            between = grown[a] & grown[b] & (mask == 0)
+            return bool(np.any(between)) and float(np.mean(height[between] > top + p.occluder_height)) < 0.5
+
+        neighbours = [k for k in big if k != clicked and across_table(clicked, k)]
+        frontier = list(neighbours)
+        while frontier:
+            a = frontier.pop()
+            for k in big:
+                if k != clicked and k not in neighbours and across_table(a, k):
+                    neighbours.append(k)
+                    frontier.append(k)
+        if not neighbours:
+            return region
+        return _Region(region.mask & ~np.isin(owner, neighbours), region.i0, region.j0)
 
     def _pieces_behind_occluders(
         self, scene: "_Scene", growth: "_Growth", inner: np.ndarray, window, seed

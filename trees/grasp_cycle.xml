@@ -132,7 +132,7 @@
       <input_port name="frame" type="RGBDFrame"></input_port>
       <input_port name="maps" type="GraspMaps"></input_port>
       <input_port name="k" type="int" default="5">grasp candidates to keep</input_port>
-      <input_port name="search_radius_m" type="float" default="0.08">on a retry, how far from its last place a clicked target is looked for</input_port>
+      <input_port name="search_radius_m" type="float" default="0.25">on a retry, how far from its last place a clicked target is looked for</input_port>
       <output_port name="mask" type="TargetMask"></output_port>
       <output_port name="candidates" type="list">Grasp2D candidates inside the mask, best first</output_port>
       <output_port name="candidate_index" type="int">the candidate being tried</output_port>

@@ -8,7 +8,7 @@ from py_trees.ports import PortInformation
 from executive.behaviours.base import StageBehaviour, StageError
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
-from perception.appearance import colour_signature, same_colour
+from perception.appearance import colour_match, colour_signature, same_colour
 from perception.detector import find_category
 from perception.errors import PerceptionError
 from perception.lift import pixels_for_distance
@@ -59,7 +59,7 @@ class SelectTarget(StageBehaviour):
         "maps": PortInformation(GraspMaps),
         "k": PortInformation(int, description="grasp candidates to keep", default_value=5),
         "search_radius_m": PortInformation(
-            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.08
+            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.25
         ),
     }
     OUTPUT_PORTS = {
@@ -128,9 +128,11 @@ class SelectTarget(StageBehaviour):
         vs, us = np.nonzero(last_seen.mask)
         centre = (float(us.mean()), float(vs.mean()))
         radius_px = pixels_for_distance(frame, centre, self.get_input("search_radius_m"), last_seen)
+        # Segmenting costs milliseconds a point: only pixels of the target's colours, and not of an object
+        # already segmented and refused, are worth a try.
+        worth_trying = colour_match(frame, last_colour) & ~rejected
         for su, sv in search_points(centre, radius_px, frame.width, frame.height):
-            # An object already segmented and refused would be segmented again from each of its pixels.
-            if rejected[sv, su]:
+            if not worth_trying[sv, su]:
                 continue
             try:
                 mask = self.stack.segment(frame, PointPrompt(su, sv))
@@ -140,7 +142,7 @@ class SelectTarget(StageBehaviour):
                 continue
             if is_target(mask):
                 return mask
-            rejected |= mask.mask
+            worth_trying &= ~mask.mask
         raise missed
 
     def update(self) -> Status:

@@ -255,9 +255,10 @@ def stacked_horse():
     return scene
 
 
-def test_a_retry_follows_the_clicked_object_off_the_one_it_lay_on(make_harness):
+@pytest.mark.parametrize("dropped_m", [0.09, 0.18], ids=["beside", "farther"])
+def test_a_retry_follows_the_clicked_object_off_the_one_it_lay_on(make_harness, dropped_m):
     h = make_harness(scene=stacked_horse(), seed=STACKED_HORSE,
-                     wrap=lambda stack: setattr(stack.robot, "gripper", DroppingGripper(stack.robot.gripper, stack.sim, (0.0, -0.09))))
+                     wrap=lambda stack: setattr(stack.robot, "gripper", DroppingGripper(stack.robot.gripper, stack.sim, (0.0, -dropped_m))))
     horse = h.sim.objects[h.sim.scene.target]
     seen = []  # the simulation's ground-truth segmentation when each attempt had chosen its target
     h.stack.events.listeners.append(lambda e: seen.append(h.sim.segmentation())

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hardware.types import RGBDFrame
-from perception.appearance import colour_distance, colour_signature, same_colour
+from perception.appearance import colour_distance, colour_match, colour_signature, same_colour
 from perception.errors import PerceptionError
 
 # The simulation's horse and mango: hues 3 degrees apart, told apart by saturation.
@@ -48,3 +48,12 @@ def test_a_mask_of_another_size_or_empty_is_refused():
         colour_signature(frame, np.ones((10, 10), bool))
     with pytest.raises(PerceptionError, match="empty mask"):
         colour_signature(frame, np.zeros(frame.rgb.shape[:2], bool))
+
+
+def test_colour_match_marks_the_object_s_colours_in_light_and_shade_only():
+    frame = frame_of((HORSE, 1.0), (HORSE, 0.7), (MANGO, 1.0))
+    horse = colour_signature(frame, columns(frame, 0))
+    match = colour_match(frame, horse)
+    assert match[columns(frame, 0)].mean() > 0.95
+    assert match[columns(frame, 1)].mean() > 0.8  # shading keeps hue and saturation
+    assert match[columns(frame, 2)].mean() < 0.05

@@ -119,6 +119,13 @@ STACKED = [
 ]
 
 
+# Occluded: a thin blue bar lying across a green box splits its top face in two visible pieces.
+OCCLUDED = [
+    Solid("box", (0.0, -0.45), 0.05, 0.035, 0.0, 0.03, (60, 160, 70)),
+    Solid("box", (0.0, -0.45), 0.006, 0.06, 0.03, 0.045, (40, 60, 200)),
+]
+
+
 @pytest.fixture(scope="module")
 def touching():
     return render(TOUCHING, seed=1)
@@ -138,6 +145,15 @@ def test_point_prompt_separates_touching_objects(touching, k):
     assert result.mask.shape == (HEIGHT, WIDTH) and result.mask.dtype == bool
     assert iou(result.mask, ids == k) >= 0.8
     assert 0.0 <= result.score <= 1.0
+
+
+def test_click_joins_the_pieces_of_an_object_across_an_occluder():
+    frame, ids = render(OCCLUDED, seed=4)
+    mask = segment(frame, PointPrompt(*project(0.03, -0.45, OCCLUDED[0].top))).mask
+    left = (ids == 0) & (np.arange(WIDTH)[None, :] > project(0.0, -0.45, 0.0)[0])  # optical x = -x_base
+    assert np.count_nonzero(left) > 200 and np.count_nonzero(ids == 0) > 1.5 * np.count_nonzero(left)
+    assert iou(mask, ids == 0) >= 0.8
+    assert np.count_nonzero(mask & (ids == 1)) < 0.1 * np.count_nonzero(ids == 1)
 
 
 @pytest.mark.parametrize("k", [0, 1, 2])

@@ -69,6 +69,21 @@ def test_box_prompts_give_each_object(scene):
         assert iou(result.mask, truth) >= 0.8, f"object {k}"
 
 
+def test_click_leaves_out_a_look_alike_lying_beside():
+    # Two bananas a few millimetres apart (a cluttered scene of the evaluation's kind, off its seeds): the
+    # mask of a click once took both, and the grasp went to the other banana.
+    spec = sim.build_scene_spec("cluttered", 904004, category="banana")
+    with sim.SimWorkcell(scene=spec, seed=904004, depth_noise=True) as cell:
+        frame, ids = cell.robot.camera.capture(), cell.segmentation()
+        bananas = [o.id for o in cell.objects if o.category == "banana"]
+    assert len(visible_objects(ids, bananas)) >= 2
+    for k in visible_objects(ids, bananas):
+        mask = segment(frame, interior_click(ids == k)).mask
+        assert iou(mask, ids == k) >= 0.8, f"banana {k}"
+        for other in set(bananas) - {k}:
+            assert np.count_nonzero(mask & (ids == other)) < 0.05 * np.count_nonzero(ids == other), f"banana {k}"
+
+
 def test_table_click_on_rendered_scene(scene):
     frame, ids, _ = scene
     objects = ids >= 0
