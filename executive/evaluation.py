@@ -247,12 +247,11 @@ def _unjudged(spec, reason, instruction, detection_correct=None) -> TrialResult:
 
 def _detection_correct(stack, sim, candidates) -> bool:
     """The detector's best box of the category overlaps (IoU >= 0.5) the ground-truth box of such an object."""
-    from perception.detector import find_category
     from perception.errors import PerceptionError
 
     frame = sim.robot.camera.capture()
     try:
-        box = find_category(stack.detector.detect(frame), candidates[0].category).box
+        box = stack.detector.find(frame, candidates[0].category).box
     except PerceptionError:
         return False
     for obj in candidates:

@@ -49,7 +49,7 @@ class Stack:
     """The robot and the libraries the behaviours call, plus the executive's own services.
 
     Perception and planning members are duck-typed (grasp_net.predict(frame),
-    segment(frame, prompt), detector.detect(frame), planner.plan/move_to/retreat)
+    segment(frame, prompt), detector.find(frame, category), planner.plan/move_to/retreat)
     so tests can wrap the real ones to inject faults.
     """
 

@@ -149,7 +149,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         weights_note = f"random init, latency only: {exc}"
     detector = None
     if mode == "category":
-        from perception.detector import Detector, find_category
+        from perception.detector import Detector
 
         detector = Detector.load(detector_weights)
 
@@ -179,7 +179,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         stamps["postprocess"] = time.perf_counter()
         mask = gt_mask
         if mode == "category":
-            box = find_category(detector.detect(frame), category).box
+            box = detector.find(frame, category).box
             stamps["detection"] = time.perf_counter()
             mask = segment(frame, BoxPrompt(*box)).mask
             stamps["segmentation"] = time.perf_counter()

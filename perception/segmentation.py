@@ -95,6 +95,7 @@ class SegmentationParams:
     neck_radius: int = 3  # working px: objects touching over a narrower neck are split
     neck_min_area: int = 30  # working px a blob needs to count as an object of its own
     neck_min_fraction: float = 0.2  # and this share of the region
+    ring_hole_fraction: float = 0.25  # of the smaller piece: table that two pieces close round makes them one ring
     gap: int = 2  # working px of background an object's pieces may be apart
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
     box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
@@ -351,7 +352,8 @@ class Segmenter:
         scene), and the grasp may then go to the neighbour. An object-sized piece of the mask whose
         separation from the clicked piece is table, not something standing higher, is such a neighbour,
         and so are the object-sized pieces beside it; pieces apart across an occluder stay. Only for a
-        click: a box prompt's box already bounds its object.
+        click: a box prompt's box already bounds its object. Two pieces that close round a patch of table
+        are one ring (a tape seen from above, broken at two thin places), not two objects.
         """
         p = self.params
         mask = region.mask.astype(np.uint8)
@@ -372,7 +374,12 @@ class Segmenter:
 
         def across_table(a: int, b: int) -> bool:
             between = grown[a] & grown[b] & (mask == 0)
-            return bool(np.any(between)) and float(np.mean(height[between] > top + p.occluder_height)) < 0.5
+            if not np.any(between) or float(np.mean(height[between] > top + p.occluder_height)) >= 0.5:
+                return False
+            # A ring breaks wider at its thin sides than the gap that joined it: bridge twice the gap.
+            bridged = cv2.dilate((grown[a] | grown[b]).astype(np.uint8), self._gap_kernel).astype(bool)
+            return _enclosed_area(bridged) < p.ring_hole_fraction * min(stats[a, cv2.CC_STAT_AREA],
+                                                                        stats[b, cv2.CC_STAT_AREA])
 
         neighbours = [k for k in big if k != clicked and across_table(clicked, k)]
         frontier = list(neighbours)
@@ -887,6 +894,14 @@ def _subsample(image: np.ndarray, s: int) -> np.ndarray:
         # Nearest-neighbour resizing by an exact 1/s picks the same pixels, faster than a strided copy.
         return cv2.resize(image, (width // s, height // s), interpolation=cv2.INTER_NEAREST)
     return np.ascontiguousarray(image[::s, ::s])
+
+
+def _enclosed_area(mask: np.ndarray) -> int:
+    """Pixels that ``mask`` surrounds: the holes its outline closes, not reachable from outside it."""
+    outside = np.pad(~mask, 1, constant_values=True).astype(np.uint8)
+    fill = np.zeros((outside.shape[0] + 2, outside.shape[1] + 2), np.uint8)
+    cv2.floodFill(outside, fill, (0, 0), 1, 0, 0, 4 | cv2.FLOODFILL_MASK_ONLY | (1 << 8))
+    return int(np.count_nonzero(outside[1:-1, 1:-1]) - np.count_nonzero(fill[2:-2, 2:-2]))
 
 
 def _window(array: np.ndarray, rows: slice, cols: slice) -> np.ndarray:

@@ -9,7 +9,6 @@ from executive.behaviours.base import StageBehaviour, StageError
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
 from perception.appearance import colour_match, colour_signature, same_colour
-from perception.detector import find_category
 from perception.errors import PerceptionError
 from perception.lift import pixels_for_distance
 from perception.preprocess import CropTransform
@@ -82,7 +81,7 @@ class SelectTarget(StageBehaviour):
         if instruction.op == "click":
             mask = self._clicked_target(instruction, frame, last_seen, last_colour)
         else:
-            box = find_category(self.stack.detector.detect(frame), instruction.category).box
+            box = self.stack.detector.find(frame, instruction.category).box
             mask = self.stack.segment(frame, BoxPrompt(*box))
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
         # Only a retried click needs to recognise its object; a category is detected again.

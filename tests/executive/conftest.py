@@ -36,7 +36,7 @@ def grasp_net():
 class GroundTruthDetector:
     """Test double used only when the shipped detector weights do not exist yet: boxes of the objects
     as the scene starts, from the sim's segmentation (read here, on the test's thread: the tree calls
-    ``detect`` from its worker thread, which must not touch pybullet)."""
+    ``find`` from its worker thread, which must not touch pybullet)."""
 
     def __init__(self, sim):
         from perception.detector import Detection
@@ -50,6 +50,11 @@ class GroundTruthDetector:
 
     def detect(self, frame):
         return list(self.detections)
+
+    def find(self, frame, category):
+        from perception.detector import find_category
+
+        return find_category(self.detections, category)
 
 
 class Harness:

@@ -137,3 +137,41 @@ def test_known_category_not_in_view_is_target_not_found():
         find_category([Detection((0, 0, 10, 10), "banana", 0.9)], "horse")
     assert err.value.reason == "target_not_found"
     assert "banana" in str(err.value)
+
+
+class _FixedCells(Detector):
+    """A detector whose network output is given: cells' boxes (letterbox pixels) and class probabilities."""
+
+    def __init__(self, boxes, probabilities):
+        super().__init__(torch.nn.Identity(), CATEGORIES, (640, 480))
+        self._fixed = (np.asarray(boxes, np.float32), np.asarray(probabilities, np.float32), 1.0)
+
+    def _cells(self, images):
+        return [self._fixed]
+
+
+def _probabilities(**scores):
+    row = np.zeros(len(CATEGORIES))
+    for name, score in scores.items():
+        row[CATEGORIES.index(name)] = score
+    return row
+
+
+def test_find_looks_for_a_named_category_below_the_detection_threshold():
+    frame = RGBDFrame(np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.float32), np.eye(3), np.eye(4), 0.0)
+    # A horse lying on a box: its cell is surer of the box; a second cell holds a faint horse elsewhere.
+    detector = _FixedCells(
+        [(100, 100, 200, 180), (400, 300, 460, 350)],
+        [_probabilities(box=0.6, horse=0.15), _probabilities(horse=0.05)],
+    )
+    assert [d.category for d in detector.detect(frame)] == ["box"]
+    assert detector.find(frame, "box") == Detection((100, 100, 200, 180), "box", pytest.approx(0.6))
+    horse = detector.find(frame, " Horse ")
+    assert (horse.box, horse.category, round(horse.confidence, 2)) == ((100, 100, 200, 180), "horse", 0.15)
+    detector.search_threshold = 0.2  # the horse's best score no longer counts
+    with pytest.raises(PerceptionError) as err:
+        detector.find(frame, "horse")
+    assert err.value.reason == "target_not_found"
+    with pytest.raises(PerceptionError) as err:
+        detector.find(frame, "giraffe")
+    assert err.value.reason == "unknown_category"

@@ -43,12 +43,28 @@ def test_detector_finds_the_objects_of_a_rendered_scene(detector, scene):
 
 def test_category_mode_box_and_target_not_found(detector, scene):
     frame, gt_boxes, gt_categories, present = scene
-    detections = detector.detect(frame)
     target = gt_categories[0]
-    chosen = find_category(detections, target)
-    assert chosen.category == target
+    chosen = detector.find(frame, target)
+    assert chosen == find_category(detector.detect(frame), target)  # a confident detection is taken as it is
     assert max(box_iou(np.array([chosen.box]), gt_boxes[[c == target for c in gt_categories]])[0]) >= 0.5
     absent = next(c for c in CATEGORIES if c not in present)
     with pytest.raises(PerceptionError) as err:
-        find_category(detections, absent)
+        detector.find(frame, absent)  # nor does the search below the detection threshold find it
     assert err.value.reason == "target_not_found"
+
+
+def test_find_takes_a_target_on_another_object_that_no_cell_is_sure_of(detector):
+    # A horse lying on another object, off the training and evaluation seeds: no detection of it clears
+    # the detection threshold, but asked for by name it is found, and in the right place.
+    from hardware.sim import SimWorkcell, build_scene_spec
+
+    spec = build_scene_spec("stacked", 950001, category="horse")
+    with SimWorkcell(scene=spec, seed=950001, depth_noise=False) as cell:
+        frame = cell.robot.camera.capture()
+        pixels = cell.visible_pixels(cell.objects[spec.target])
+    with pytest.raises(PerceptionError):
+        find_category(detector.detect(frame), "horse")
+    horse = detector.find(frame, "horse")
+    assert horse.category == "horse" and detector.search_threshold <= horse.confidence < detector.conf_threshold
+    target_box = np.array([[*pixels.min(axis=0), *(pixels.max(axis=0) + 1)]], dtype=float)
+    assert box_iou(np.array([horse.box]), target_box)[0, 0] >= 0.5
