@@ -156,6 +156,26 @@ def test_click_joins_the_pieces_of_an_object_across_an_occluder():
     assert np.count_nonzero(mask & (ids == 1)) < 0.1 * np.count_nonzero(ids == 1)
 
 
+def _bar(x0: float, x1: float, y0: float, y1: float) -> Solid:
+    return Solid("box", ((x0 + x1) / 2, -0.45 + (y0 + y1) / 2), (x1 - x0) / 2, (y1 - y0) / 2, 0.0, 0.02, (200, 120, 40))
+
+
+# A square ring of one colour broken at two opposite corners by 4 mm of table (a tape seen from above whose
+# thin sides dip below the foreground): two L-shaped pieces that together close round the table inside.
+H, W, G = 0.04, 0.012, 0.004
+BROKEN_RING = [
+    _bar(-H, H - W - G, H - W, H), _bar(-H, -H + W, -H + W + G, H),  # top and left
+    _bar(-H, H, -H, -H + W), _bar(H - W, H, -H, H),  # bottom and right
+]
+
+
+@pytest.mark.parametrize("click", [(-0.01, H - W / 2), (0.01, -H + W / 2)], ids=["top", "bottom"])
+def test_click_keeps_both_halves_of_a_broken_ring(click):
+    frame, ids = render(BROKEN_RING, seed=5)
+    mask = segment(frame, PointPrompt(*project(click[0], -0.45 + click[1], 0.02))).mask
+    assert iou(mask, ids >= 0) >= 0.85
+
+
 @pytest.mark.parametrize("k", [0, 1, 2])
 def test_box_prompt_separates_touching_objects(touching, k):
     frame, ids = touching
