@@ -431,7 +431,9 @@ class Detector:
 
     def detect(self, frame: RGBDFrame) -> list[Detection]:
         """Objects of the known categories in the frame's RGB image, highest confidence first."""
-        boxes, scores, class_ids = self.predict_images([_rgb_of(frame)])[0]
+        return self._detections(*self.predict_images([_rgb_of(frame)])[0])
+
+    def _detections(self, boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray) -> list[Detection]:
         return [
             Detection(tuple(float(x) for x in box), self.classes[int(c)], float(s))
             for box, s, c in zip(boxes, scores, class_ids)
@@ -447,12 +449,8 @@ class Detector:
         rgb = _rgb_of(frame)
         cell_boxes, probabilities, scale = self._cells([rgb])[0]
         boxes, scores, class_ids = decode(cell_boxes, probabilities, self.conf_threshold, self.iou_threshold)
-        detections = [
-            Detection(tuple(float(x) for x in box), self.classes[int(c)], float(s))
-            for box, s, c in zip(self._in_image(boxes, scale, rgb), scores, class_ids)
-        ]
         try:
-            return find_category(detections, category)
+            return find_category(self._detections(self._in_image(boxes, scale, rgb), scores, class_ids), category)
         except PerceptionError as exc:
             name = category.strip().lower()
             if exc.reason != "target_not_found" or name not in self.classes:
