@@ -42,8 +42,11 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "detector.pt"
 WEIGHTS_FORMAT = "grasp-executive-detector/1"
 STRIDES = (8, 16, 32)
 PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
-# A category the user names is looked for down to this score (see Detector.find): on the evaluation's scenes
-# an absent category scores above it in 3 % of (scene, category) pairs, above 0.25 in 1 %.
+# A category the user names is looked for down to this score (Detector.find). On 300 held-out rendered scenes
+# (benchmarks/eval_category_search.py) 721 of 755 present categories are detected and the search finds 7 more;
+# an absent category gets a box in 0.4 % of 2,245 cases without the search, 2.2 % with it. A user names what is
+# in view far more often than what is not. Weights metadata may set its own "search_threshold" (= the
+# detection threshold: no search).
 SEARCH_THRESHOLD = 0.1
 
 
@@ -401,6 +404,7 @@ class Detector:
             tuple(metadata["input_size"]),
             conf_threshold=metadata.get("conf_threshold", 0.25),
             iou_threshold=metadata.get("iou_threshold", 0.5),
+            search_threshold=metadata.get("search_threshold", SEARCH_THRESHOLD),
             metadata=metadata,
         )
 
