@@ -35,6 +35,7 @@ from torch import nn
 
 from perception.detector import (
     CATEGORIES,
+    SEARCH_THRESHOLD,
     DetectorConfig,
     DetectorNet,
     box_iou,
@@ -460,6 +461,7 @@ def metadata_for(model: nn.Module, data: DetectionData, config: DetectorConfig, 
             "head_width": config.head_width,
         },
         "conf_threshold": 0.25,
+        "search_threshold": SEARCH_THRESHOLD,
         "iou_threshold": 0.5,
         "data": data.info,
         **extra,
