@@ -69,19 +69,20 @@ def test_box_prompts_give_each_object(scene):
         assert iou(result.mask, truth) >= 0.8, f"object {k}"
 
 
-def test_click_leaves_out_a_look_alike_lying_beside():
-    # Two bananas a few millimetres apart (a cluttered scene of the evaluation's kind, off its seeds): the
-    # mask of a click once took both, and the grasp went to the other banana.
-    spec = sim.build_scene_spec("cluttered", 904004, category="banana")
-    with sim.SimWorkcell(scene=spec, seed=904004, depth_noise=True) as cell:
+@pytest.mark.parametrize("category, seed", [("banana", 904004), ("tape", 907108)])
+def test_click_leaves_out_a_look_alike_lying_beside(category, seed):
+    # Two bananas a few millimetres apart, two tapes (whole rings) likewise (cluttered scenes of the
+    # evaluation's kind, off its seeds): the mask of a click once took both, and the grasp went to the other.
+    spec = sim.build_scene_spec("cluttered", seed, category=category)
+    with sim.SimWorkcell(scene=spec, seed=seed, depth_noise=True) as cell:
         frame, ids = cell.robot.camera.capture(), cell.segmentation()
-        bananas = [o.id for o in cell.objects if o.category == "banana"]
-    assert len(visible_objects(ids, bananas)) >= 2
-    for k in visible_objects(ids, bananas):
+        look_alikes = [o.id for o in cell.objects if o.category == category]
+    assert len(visible_objects(ids, look_alikes)) >= 2
+    for k in visible_objects(ids, look_alikes):
         mask = segment(frame, interior_click(ids == k)).mask
-        assert iou(mask, ids == k) >= 0.8, f"banana {k}"
-        for other in set(bananas) - {k}:
-            assert np.count_nonzero(mask & (ids == other)) < 0.05 * np.count_nonzero(ids == other), f"banana {k}"
+        assert iou(mask, ids == k) >= 0.8, f"{category} {k}"
+        for other in set(look_alikes) - {k}:
+            assert np.count_nonzero(mask & (ids == other)) < 0.05 * np.count_nonzero(ids == other), f"{category} {k}"
 
 
 def test_table_click_on_rendered_scene(scene):
