@@ -371,15 +371,23 @@ class Segmenter:
         height = scene.height[region.rows, region.cols]
         top = float(np.percentile(height[mask.astype(bool)], 95))  # the object's top, not a speck above it
         grown = {k: cv2.dilate((pieces == k).astype(np.uint8), self._gap_kernel).astype(bool) for k in big}
-        bridged = {k: cv2.dilate(grown[k].astype(np.uint8), self._gap_kernel).astype(bool) for k in big}
+        bridged_pieces: dict[int, tuple[np.ndarray, int]] = {}
+
+        def bridged(k: int) -> tuple[np.ndarray, int]:
+            # A ring breaks wider at its thin sides than the gap that joined it: bridge twice the gap. Only
+            # needed for pieces across table from another, so made on first use.
+            if k not in bridged_pieces:
+                piece = cv2.dilate(grown[k].astype(np.uint8), self._gap_kernel).astype(bool)
+                bridged_pieces[k] = piece, _enclosed_area(piece)
+            return bridged_pieces[k]
 
         def across_table(a: int, b: int) -> bool:
             between = grown[a] & grown[b] & (mask == 0)
             if not np.any(between) or float(np.mean(height[between] > top + p.occluder_height)) >= 0.5:
                 return False
-            # A ring breaks wider at its thin sides than the gap that joined it: bridge twice the gap. Only
-            # table that the two close round together counts: a whole ring (a second tape) has its own.
-            closed = _enclosed_area(bridged[a] | bridged[b]) - _enclosed_area(bridged[a]) - _enclosed_area(bridged[b])
+            # Only table that the two close round together counts: a whole ring (a second tape) has its own.
+            (piece_a, holes_a), (piece_b, holes_b) = bridged(a), bridged(b)
+            closed = _enclosed_area(piece_a | piece_b) - holes_a - holes_b
             return closed < p.ring_hole_fraction * min(stats[a, cv2.CC_STAT_AREA], stats[b, cv2.CC_STAT_AREA])
 
         neighbours = [k for k in big if k != clicked and across_table(clicked, k)]

@@ -48,9 +48,6 @@ class GroundTruthDetector:
                 (u0, v0), (u1, v1) = pixels.min(axis=0), pixels.max(axis=0)
                 self.detections.append(Detection((float(u0), float(v0), float(u1 + 1), float(v1 + 1)), obj.category, 1.0))
 
-    def detect(self, frame):
-        return list(self.detections)
-
     def find(self, frame, category):
         from perception.detector import find_category
 
