@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import math
 import pickle
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -52,11 +52,17 @@ SEARCH_THRESHOLD = 0.1
 
 @dataclass(frozen=True)
 class Detection:
-    """One detected object: box (u0, v0, u1, v1) in camera pixels, category name, confidence in [0, 1]."""
+    """One detected object: box (u0, v0, u1, v1) in camera pixels, category name, confidence in [0, 1].
+
+    ``votes``, set by ``Detector.find``: (A, 3) rows (u, v, p), every cell's centre in camera pixels and its
+    probability of the category. A loose box holds other objects too (the box a horse lies on); the votes
+    on each object's pixels tell which one the category names (``BoxPrompt.votes``).
+    """
 
     box: tuple[float, float, float, float]
     category: str
     confidence: float
+    votes: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -409,12 +415,14 @@ class Detector:
         )
 
     @torch.no_grad()
-    def _cells(self, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray, float]]:
-        """Per image: every cell's box (A, 4) in letterbox pixels, its class probabilities (A, C), the letterbox scale."""
+    def _cells(self, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
+        """Per image: every cell's box (A, 4) in letterbox pixels, its class probabilities (A, C), its centre
+        (A, 2) in letterbox pixels, the letterbox scale."""
         boxed = [letterbox(img, self.input_size) for img in images]
-        boxes, logits, _ = flatten_outputs(self.model(to_tensor(np.stack([b for b, _ in boxed]))))
+        boxes, logits, points = flatten_outputs(self.model(to_tensor(np.stack([b for b, _ in boxed]))))
         probabilities = torch.sigmoid(logits).numpy()
-        return [(img_boxes, img_probs, scale) for (_, scale), img_boxes, img_probs in zip(boxed, boxes.numpy(), probabilities)]
+        return [(img_boxes, img_probs, points.numpy(), scale)
+                for (_, scale), img_boxes, img_probs in zip(boxed, boxes.numpy(), probabilities)]
 
     @staticmethod
     def _in_image(boxes: np.ndarray, scale: float, image: np.ndarray) -> np.ndarray:
@@ -428,7 +436,7 @@ class Detector:
         """Run on RGB uint8 images (any size); per image (boxes (N, 4) in that image's pixels, scores, class ids)."""
         threshold = self.conf_threshold if conf_threshold is None else conf_threshold
         results = []
-        for img, (cell_boxes, probabilities, scale) in zip(images, self._cells(images)):
+        for img, (cell_boxes, probabilities, _, scale) in zip(images, self._cells(images)):
             kept_boxes, scores, class_ids = decode(cell_boxes, probabilities, threshold, self.iou_threshold)
             results.append((self._in_image(kept_boxes, scale, img), scores, class_ids))
         return results
@@ -444,26 +452,29 @@ class Detector:
         ]
 
     def find(self, frame: RGBDFrame, category: str) -> Detection:
-        """The object a category instruction names: its highest-confidence detection (``find_category``).
+        """The object a category instruction names: its highest-confidence detection (``find_category``),
+        with the cells' votes for the category.
 
         When no cell is confident of it, the user's word that it is in view still counts: the best box of
         that category alone, if its score reaches ``search_threshold``. A target lying on another object
         (a horse on a box) often scores below the detection threshold, or below the object it lies on.
         """
         rgb = _rgb_of(frame)
-        cell_boxes, probabilities, scale = self._cells([rgb])[0]
+        cell_boxes, probabilities, points, scale = self._cells([rgb])[0]
         boxes, scores, class_ids = decode(cell_boxes, probabilities, self.conf_threshold, self.iou_threshold)
         try:
-            return find_category(self._detections(self._in_image(boxes, scale, rgb), scores, class_ids), category)
+            found = find_category(self._detections(self._in_image(boxes, scale, rgb), scores, class_ids), category)
         except PerceptionError as exc:
             name = category.strip().lower()
             if exc.reason != "target_not_found" or name not in self.classes:
                 raise
-            column = self.classes.index(name)
-            boxes, scores, _ = decode(cell_boxes, probabilities[:, [column]], self.search_threshold, self.iou_threshold)
+            boxes, scores, _ = decode(cell_boxes, probabilities[:, [self.classes.index(name)]], self.search_threshold,
+                                      self.iou_threshold)
             if not len(scores):
                 raise
-            return Detection(tuple(float(x) for x in self._in_image(boxes[:1], scale, rgb)[0]), name, float(scores[0]))
+            found = Detection(tuple(float(x) for x in self._in_image(boxes[:1], scale, rgb)[0]), name, float(scores[0]))
+        votes = np.column_stack((points / scale, probabilities[:, self.classes.index(found.category)]))
+        return Detection(found.box, found.category, found.confidence, votes)
 
 
 def _rgb_of(frame: RGBDFrame) -> np.ndarray:

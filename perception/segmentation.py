@@ -23,7 +23,8 @@ whose weights cannot be had here):
    colour that touch over a narrow neck are split at the neck.
 5. Point prompt: the object of the clicked part, less any object-sized piece that the gap rule
    joined across table (a look-alike lying beside it, as in a cluttered scene). Box prompt: of
-   the objects of the parts with most pixels in the box, the one whose extent matches the box best.
+   the objects of the parts with most pixels in the box, the one whose extent matches the box best, or,
+   when the prompt carries a detector's votes, of those that fit in the box the one they favour.
    Side walls, steep in the image and therefore cut from the top by the continuity test, are taken
    back when they lie under the object's footprint on the plane and not above its highest point.
 6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
@@ -36,7 +37,7 @@ few milliseconds on a small CPU.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -57,12 +58,19 @@ class PointPrompt:
 @dataclass(frozen=True)
 class BoxPrompt:
     """A box on the camera image, corners (u0, v0) top-left and (u1, v1) bottom-right, in pixels.
-    A box reaching past the image edge is clipped to the image; one entirely outside is a bad prompt."""
+    A box reaching past the image edge is clipped to the image; one entirely outside is a bad prompt.
+
+    ``votes``, optional: (N, 3) rows (u, v, p), the probability p that the object at camera pixel (u, v) is
+    the one boxed (a detector's cells: ``Detection.votes``). A detector's box is loose and often holds the
+    object another lies on; with votes, of the objects that fit in the box the one they favour is taken,
+    else the one that fits the box best.
+    """
 
     u0: float
     v0: float
     u1: float
     v1: float
+    votes: np.ndarray | None = field(default=None, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -103,6 +111,7 @@ class SegmentationParams:
     box_outside: float = 0.05  # share of an object's pixels beyond the box margin that disqualifies it
     box_min_fit: float = 0.08  # box IoU below which an object inside the box is a speck, not the boxed object
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
+    box_vote_prior: float = 2.0  # votes of probability 0 added to each object's: one or two cells do not outvote many
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
     plane_tolerance: float = 0.008  # m
@@ -484,6 +493,32 @@ class Segmenter:
         return not (parts.area[b] >= p.merge_flat_area and h < growth.ref - p.merge_drop)
 
     def _box_region(self, scene: "_Scene", prompt: BoxPrompt) -> "_Region":
+        candidates = self._box_candidates(scene, prompt)
+        if not candidates:
+            raise PerceptionError(
+                "no_object_in_box",
+                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): no object fits inside it",
+            )
+        in_box = [c for c in candidates if c[0] >= 1.0]
+        if prompt.votes is not None and in_box:
+            votes = np.asarray(prompt.votes, dtype=np.float64)
+            return max(in_box, key=lambda c: (self._vote(scene, c[1], votes), c[0]))[1]
+        return max(candidates, key=lambda c: c[0])[1]
+
+    def _vote(self, scene: "_Scene", region: "_Region", votes: np.ndarray) -> float:
+        """Mean probability of the votes on the region's pixels, with ``box_vote_prior`` votes of 0 added."""
+        s = scene.scale
+        i = np.rint(votes[:, 1] / s).astype(int) - region.i0
+        j = np.rint(votes[:, 0] / s).astype(int) - region.j0
+        rows, cols = region.mask.shape
+        within = (i >= 0) & (i < rows) & (j >= 0) & (j < cols)
+        on = np.zeros(len(votes), bool)
+        on[within] = region.mask[i[within], j[within]]
+        return float(votes[on, 2].sum() / (np.count_nonzero(on) + self.params.box_vote_prior))
+
+    def _box_candidates(self, scene: "_Scene", prompt: BoxPrompt) -> list[tuple[float, "_Region"]]:
+        """The objects of the parts with most pixels in the box, each with its fit to the box (box IoU, plus 1
+        when it lies within the box's margin), clipped to that margin."""
         p = self.params
         box = self._working_box(scene, prompt)
         rows, cols = scene.foreground.shape
@@ -504,7 +539,7 @@ class Segmenter:
         in_window = np.bincount(scene.parts.labels[r0:r1, c0:c1].ravel(), minlength=scene.parts.count)
         box_parts = in_window >= p.box_part_inside * np.maximum(scene.parts.area, 1)
         box_parts[0] = False
-        best_fit, best = -1.0, None
+        candidates = []
         covered = np.zeros(scene.parts.count, bool)
         tried = 0
         for label in np.argsort(in_box)[::-1]:
@@ -528,14 +563,8 @@ class Segmenter:
                 # margin) is something else, e.g. a long object lying on the boxed one.
                 if fit >= p.box_min_fit and np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total:
                     fit += 1.0
-                if fit > best_fit:
-                    best_fit, best = fit, region
-        if best is None:
-            raise PerceptionError(
-                "no_object_in_box",
-                f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): no object fits inside it",
-            )
-        return best
+                candidates.append((fit, region))
+        return candidates
 
     def _working_box(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[float, float, float, float]:
         """The box in working pixels, clipped to the image (a box may reach past the image edge)."""
@@ -874,6 +903,12 @@ def _check_prompt(prompt, width: int, height: int) -> None:
             raise PerceptionError(
                 "bad_prompt", f"box prompt {corners} lies outside the {width}x{height} image: give a box on the image"
             )
+        if prompt.votes is not None:
+            votes = np.asarray(prompt.votes)
+            if votes.ndim != 2 or votes.shape[1] != 3 or not np.all(np.isfinite(votes)):
+                raise PerceptionError(
+                    "bad_prompt", f"box prompt votes of shape {votes.shape}: give finite (N, 3) rows (u, v, probability)"
+                )
         return
     raise PerceptionError(
         "bad_prompt", f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"

@@ -81,8 +81,8 @@ class SelectTarget(StageBehaviour):
         if instruction.op == "click":
             mask = self._clicked_target(instruction, frame, last_seen, last_colour)
         else:
-            box = self.stack.detector.find(frame, instruction.category).box
-            mask = self.stack.segment(frame, BoxPrompt(*box))
+            found = self.stack.detector.find(frame, instruction.category)
+            mask = self.stack.segment(frame, BoxPrompt(*found.box, votes=found.votes))
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
         # Only a retried click needs to recognise its object; a category is detected again.
         follow = instruction.op == "click" and mask.mask.any()

@@ -140,11 +140,14 @@ def test_known_category_not_in_view_is_target_not_found():
 
 
 class _FixedCells(Detector):
-    """A detector whose network output is given: cells' boxes (letterbox pixels) and class probabilities."""
+    """A detector whose network output is given: cells' boxes (letterbox pixels) and class probabilities;
+    each cell's centre is its box's."""
 
     def __init__(self, boxes, probabilities):
         super().__init__(torch.nn.Identity(), CATEGORIES, (640, 480))
-        self._fixed = (np.asarray(boxes, np.float32), np.asarray(probabilities, np.float32), 1.0)
+        boxes = np.asarray(boxes, np.float32)
+        centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+        self._fixed = (boxes, np.asarray(probabilities, np.float32), centres, 1.0)
 
     def _cells(self, images):
         return [self._fixed]
@@ -168,6 +171,8 @@ def test_find_looks_for_a_named_category_below_the_detection_threshold():
     assert detector.find(frame, "box") == Detection((100, 100, 200, 180), "box", pytest.approx(0.6))
     horse = detector.find(frame, " Horse ")
     assert (horse.box, horse.category, round(horse.confidence, 2)) == ((100, 100, 200, 180), "horse", 0.15)
+    # Every cell votes, at its centre, with its probability of the category found.
+    np.testing.assert_allclose(horse.votes, [[150, 140, 0.15], [430, 325, 0.05]], rtol=1e-6)
     detector.search_threshold = 0.2  # the horse's best score no longer counts
     with pytest.raises(PerceptionError) as err:
         detector.find(frame, "horse")

@@ -201,6 +201,32 @@ def test_box_prompt_on_stacked_objects(stacked, k):
     assert iou(segment(frame, box_of(ids, k)).mask, ids == k) >= 0.8
 
 
+def _grid_votes(ids: np.ndarray, probability_of) -> np.ndarray:
+    """Votes on a 20-pixel grid (the detector's finest cells), each with the probability of the object under it."""
+    vs, us = np.mgrid[10:HEIGHT:20, 10:WIDTH:20]
+    return np.column_stack((us.ravel(), vs.ravel(), probability_of(ids[vs.ravel(), us.ravel()])))
+
+
+def test_box_prompt_takes_the_object_the_votes_favour(stacked):
+    """A loose box round the small box fits the big one under it better; the cells' votes say which is meant."""
+    frame, ids = stacked
+    box = box_of(ids, 0)
+    votes = _grid_votes(ids, lambda under: np.where(under == 1, 0.6, 0.05))
+    assert iou(segment(frame, BoxPrompt(box.u0, box.v0, box.u1, box.v1, votes=votes)).mask, ids == 1) >= 0.8
+    # Votes that favour no object leave the choice to the fit; more cells weigh more than one or two.
+    even = _grid_votes(ids, lambda under: np.full(under.shape, 0.3))
+    assert iou(segment(frame, BoxPrompt(box.u0, box.v0, box.u1, box.v1, votes=even)).mask, ids == 0) >= 0.8
+
+
+def test_malformed_votes_are_a_bad_prompt(stacked):
+    frame, ids = stacked
+    box = box_of(ids, 0)
+    for votes in (np.zeros((4, 2)), np.array([[10.0, 10.0, np.nan]])):
+        with pytest.raises(PerceptionError) as err:
+            segment(frame, BoxPrompt(box.u0, box.v0, box.u1, box.v1, votes=votes))
+        assert err.value.reason == "bad_prompt"
+
+
 def test_side_walls_belong_to_the_object(stacked):
     frame, ids = stacked
     walls = (ids == 0) & (frame.depth > 0)
