@@ -54,8 +54,9 @@ SEARCH_THRESHOLD = 0.1
 class Detection:
     """One detected object: box (u0, v0, u1, v1) in camera pixels, category name, confidence in [0, 1].
 
-    ``votes``, set by ``Detector.find``: (A, 3) rows (u, v, p), every cell's centre in camera pixels and its
-    probability of the category. A loose box holds other objects too (the box a horse lies on); the votes
+    ``votes``, set by ``Detector.find``: (A, 3) rows (u, v, p), every cell's centre in camera pixels and how
+    sure it is of the category against every other class: p = P(category) / (P(category) + the highest
+    probability of another class). A loose box holds other objects too (the box a horse lies on); the votes
     on each object's pixels tell which one the category names (``BoxPrompt.votes``).
     """
 
@@ -473,7 +474,13 @@ class Detector:
             if not len(scores):
                 raise
             found = Detection(tuple(float(x) for x in self._in_image(boxes[:1], scale, rgb)[0]), name, float(scores[0]))
-        votes = np.column_stack((points / scale, probabilities[:, self.classes.index(found.category)]))
+        column = self.classes.index(found.category)
+        named = probabilities[:, column]
+        # A cell's probabilities rise towards its object's box centre whatever lies there: a tape's
+        # centre shows the box it lies on. Its share against the likeliest other class says which class the
+        # pixels under it are (the box: near 0 at its own cells), where the probability alone does not.
+        rival = np.delete(probabilities, column, axis=1).max(axis=1, initial=0.0)
+        votes = np.column_stack((points / scale, named / np.maximum(named + rival, 1e-6)))
         return Detection(found.box, found.category, found.confidence, votes)
 
 

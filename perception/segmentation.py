@@ -111,7 +111,7 @@ class SegmentationParams:
     box_outside: float = 0.05  # share of an object's pixels beyond the box margin that disqualifies it
     box_min_fit: float = 0.08  # box IoU below which an object inside the box is a speck, not the boxed object
     box_margin: float = 0.1  # fraction of the box size a box-prompted mask may extend beyond the box
-    box_vote_prior: float = 2.0  # votes of probability 0 added to each object's: one or two cells do not outvote many
+    box_vote_prior: float = 4.0  # votes of probability 0 added to each object's: a few cells do not outvote many
     plane: str = "auto"  # "auto": known table plane when it carries the scene, else fit; "known"; "fit"
     plane_min_support: float = 0.2  # fraction of pixels within plane_tolerance for the known plane to count
     plane_tolerance: float = 0.008  # m

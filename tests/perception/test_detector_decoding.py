@@ -171,8 +171,9 @@ def test_find_looks_for_a_named_category_below_the_detection_threshold():
     assert detector.find(frame, "box") == Detection((100, 100, 200, 180), "box", pytest.approx(0.6))
     horse = detector.find(frame, " Horse ")
     assert (horse.box, horse.category, round(horse.confidence, 2)) == ((100, 100, 200, 180), "horse", 0.15)
-    # Every cell votes, at its centre, with its probability of the category found.
-    np.testing.assert_allclose(horse.votes, [[150, 140, 0.15], [430, 325, 0.05]], rtol=1e-6)
+    # Every cell votes, at its centre, with its share of the horse against its likeliest other class: the
+    # first is surer of the box it lies on, the second, faint as it is, of nothing else.
+    np.testing.assert_allclose(horse.votes, [[150, 140, 0.15 / 0.75], [430, 325, 1.0]], rtol=1e-5)
     detector.search_threshold = 0.2  # the horse's best score no longer counts
     with pytest.raises(PerceptionError) as err:
         detector.find(frame, "horse")
