@@ -15,6 +15,8 @@ from hardware.robot_description import load_description
 from hardware.types import GripperStatus, MotionState, RGBDFrame
 from motion.errors import PlanningError
 from motion.planning import PickPlacePlan
+from perception.detector import Detector
+from perception.segmentation import BoxPrompt
 from perception.types import Grasp2D, GraspMaps, GraspPose, TargetMask
 
 STAGE_ORDER = ["OpenGripper", "ClearView", "Perceive", "SelectTarget", "CorrectPose", "Plan", "Pick", "Lift", "GraspVerify", "Place"]
@@ -62,7 +64,13 @@ def test_click_cycle_stage_order_and_blackboard(make_harness):
 
 
 def test_category_cycle_and_bad_instructions_keep_serving(make_harness):
-    h = make_harness()
+    prompts = []
+
+    def record_prompts(stack):
+        segment = stack.segment
+        stack.segment = lambda frame, prompt: prompts.append(prompt) or segment(frame, prompt)
+
+    h = make_harness(wrap=record_prompts)
     category = h.sim.objects[0].category
     bad = ["click 5000 10", "grasp unicorn", "fly away", "click 1 two", '{"op": 3}', "grasp " + "x" * 2000, "cancel"]
     for line in bad:
@@ -84,6 +92,10 @@ def test_category_cycle_and_bad_instructions_keep_serving(make_harness):
     assert result["success"], result
     assert finished_stages(h, accepted["id"]) == STAGE_ORDER
     assert len(h.of("result")) == 1  # exactly one result, only for the accepted grasp
+    # The detector's box goes to the segmenter with its cells' votes, which tell the named object in it.
+    assert prompts and all(isinstance(p, BoxPrompt) for p in prompts)
+    if isinstance(h.stack.detector, Detector):
+        assert all(p.votes is not None and p.votes.shape[1] == 3 for p in prompts)
 
 
 class FlakyPlanner:

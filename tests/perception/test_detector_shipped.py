@@ -68,3 +68,24 @@ def test_find_takes_a_target_on_another_object_that_no_cell_is_sure_of(detector)
     assert horse.category == "horse" and detector.search_threshold <= horse.confidence < detector.conf_threshold
     target_box = np.array([[*pixels.min(axis=0), *(pixels.max(axis=0) + 1)]], dtype=float)
     assert box_iou(np.array([horse.box]), target_box)[0, 0] >= 0.5
+
+
+@pytest.mark.parametrize("seed, category", [(950047, "crocodile"), (950056, "dinosaur")])
+def test_box_prompt_with_the_cells_votes_takes_the_named_object_not_its_support(detector, seed, category):
+    # An animal lying on a box (950047) and on a tape (950056), off the training and evaluation seeds: the
+    # detector's box of it fits the object underneath better, which the box alone segments; the cells'
+    # votes take the animal.
+    from hardware.sim import SimWorkcell, build_scene_spec
+    from perception.segmentation import BoxPrompt, segment
+
+    spec = build_scene_spec("stacked", seed, category=category)
+    with SimWorkcell(scene=spec, seed=seed, depth_noise=False) as cell:
+        frame = cell.robot.camera.capture()
+        target = cell.segmentation() == cell.objects[spec.target].id
+
+    def iou(mask):
+        return np.count_nonzero(mask & target) / np.count_nonzero(mask | target)
+
+    found = detector.find(frame, category)
+    assert iou(segment(frame, BoxPrompt(*found.box)).mask) < 0.2
+    assert iou(segment(frame, BoxPrompt(*found.box, votes=found.votes)).mask) >= 0.8
