@@ -179,9 +179,9 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         stamps["postprocess"] = time.perf_counter()
         mask = gt_mask
         if mode == "category":
-            box = detector.find(frame, category).box
+            found = detector.find(frame, category)
             stamps["detection"] = time.perf_counter()
-            mask = segment(frame, BoxPrompt(*box)).mask
+            mask = segment(frame, BoxPrompt(*found.box, votes=found.votes)).mask
             stamps["segmentation"] = time.perf_counter()
         elif mode == "click":
             mask = segment(frame, PointPrompt(*click)).mask
