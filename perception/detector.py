@@ -48,6 +48,9 @@ PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
 # in view far more often than what is not. Weights metadata may set its own "search_threshold" (= the
 # detection threshold: no search).
 SEARCH_THRESHOLD = 0.1
+# Added to the sum a cell's vote for a category is a share of (Detection.votes): a cell sure of no class (the
+# table, a part the network has not learnt) votes near 0, not an arbitrary share of two tiny probabilities.
+VOTE_FLOOR = 0.01
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,7 @@ class Detection:
 
     ``votes``, set by ``Detector.find``: (A, 3) rows (u, v, p), every cell's centre in camera pixels and how
     sure it is of the category against every other class: p = P(category) / (P(category) + the highest
-    probability of another class). A loose box holds other objects too (the box a horse lies on); the votes
+    probability of another class + ``VOTE_FLOOR``). A loose box holds other objects too (the box a horse lies on); the votes
     on each object's pixels tell which one the category names (``BoxPrompt.votes``).
     """
 
@@ -480,7 +483,7 @@ class Detector:
         # centre shows the box it lies on. Its share against the likeliest other class says which class the
         # pixels under it are (the box: near 0 at its own cells), where the probability alone does not.
         rival = np.delete(probabilities, column, axis=1).max(axis=1, initial=0.0)
-        votes = np.column_stack((points / scale, named / np.maximum(named + rival, 1e-6)))
+        votes = np.column_stack((points / scale, named / (named + rival + VOTE_FLOOR)))
         return Detection(found.box, found.category, found.confidence, votes)
 
 

@@ -171,9 +171,6 @@ def test_find_looks_for_a_named_category_below_the_detection_threshold():
     assert detector.find(frame, "box") == Detection((100, 100, 200, 180), "box", pytest.approx(0.6))
     horse = detector.find(frame, " Horse ")
     assert (horse.box, horse.category, round(horse.confidence, 2)) == ((100, 100, 200, 180), "horse", 0.15)
-    # Every cell votes, at its centre, with its share of the horse against its likeliest other class: the
-    # first is surer of the box it lies on, the second, faint as it is, of nothing else.
-    np.testing.assert_allclose(horse.votes, [[150, 140, 0.15 / 0.75], [430, 325, 1.0]], rtol=1e-5)
     detector.search_threshold = 0.2  # the horse's best score no longer counts
     with pytest.raises(PerceptionError) as err:
         detector.find(frame, "horse")
@@ -181,3 +178,18 @@ def test_find_looks_for_a_named_category_below_the_detection_threshold():
     with pytest.raises(PerceptionError) as err:
         detector.find(frame, "giraffe")
     assert err.value.reason == "unknown_category"
+
+
+def test_find_returns_every_cells_vote_for_the_category():
+    frame = RGBDFrame(np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.float32), np.eye(3), np.eye(4), 0.0)
+    # A horse on a box, a faint horse, and a cell sure of no class at all.
+    detector = _FixedCells(
+        [(100, 100, 200, 180), (400, 300, 460, 350), (500, 20, 560, 60)],
+        [_probabilities(box=0.6, horse=0.15), _probabilities(horse=0.05), _probabilities(horse=0.001, lemon=0.001)],
+    )
+    # Each votes at its centre with its share of the horse against its likeliest other class: the first is
+    # surer of the box, the second of nothing else, the third votes near 0.
+    np.testing.assert_allclose(
+        detector.find(frame, "horse").votes,
+        [[150, 140, 0.15 / 0.76], [430, 325, 0.05 / 0.06], [530, 40, 0.001 / 0.012]], rtol=1e-5,
+    )
