@@ -12,7 +12,7 @@ the votes changed the mask from right to wrong and from wrong to right.
 The default seeds (6000...) are held out from the detector's training (0...1001), the tests and the
 grasping evaluation (its scene seeds are 0...209049).
 
-    /work/venv/bin/python benchmarks/eval_category_mask.py [--seeds 6000-6099] [--json out.json]
+    /work/venv/bin/python benchmarks/eval_category_mask.py [--seeds 6000-6099] [--scenes stacked] [--json out.json]
 """
 from __future__ import annotations
 
@@ -36,7 +36,7 @@ def _right(segmenter: Segmenter, frame, prompt: BoxPrompt, truths: list[np.ndarr
         mask = segmenter.segment(frame, prompt).mask
     except PerceptionError:
         return False
-    return max(np.count_nonzero(mask & t) / max(1, np.count_nonzero(mask | t)) for t in truths) >= 0.5
+    return bool(max(np.count_nonzero(mask & t) / max(1, np.count_nonzero(mask | t)) for t in truths) >= 0.5)
 
 
 def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) -> dict:
@@ -77,9 +77,10 @@ def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="6000-6099", help="inclusive range, e.g. 6000-6099")
+    parser.add_argument("--scenes", default=",".join(SCENES), help="scene types, comma-separated")
     parser.add_argument("--json", help="also write the counts to this file")
     args = parser.parse_args(argv)
-    results = evaluate(parse_seeds(args.seeds))
+    results = evaluate(parse_seeds(args.seeds), scenes=tuple(args.scenes.split(",")))
     print(f"{'scene':<10} {'scenes':>6} {'found':>6} {'right: box':>11} {'box + votes':>12} {'lost':>5} {'gained':>7}")
     for scene, c in results.items():
         print(f"{scene:<10} {c['scenes']:>6} {c['found']:>6} {c['right_box']:>11} {c['right_votes']:>12} "

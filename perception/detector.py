@@ -48,8 +48,9 @@ PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
 # in view far more often than what is not. Weights metadata may set its own "search_threshold" (= the
 # detection threshold: no search).
 SEARCH_THRESHOLD = 0.1
-# Added to the sum a cell's vote for a category is a share of (Detection.votes): a cell sure of no class (the
-# table, a part the network has not learnt) votes near 0, not an arbitrary share of two tiny probabilities.
+# A cell's vote for a category (Detection.votes) is its share P(category) / (P(category) + P(likeliest other
+# class) + VOTE_FLOOR): with the floor a cell sure of no class (the table, a part the network has not learnt)
+# votes near 0, not an arbitrary share of two tiny probabilities.
 VOTE_FLOOR = 0.01
 
 
@@ -58,9 +59,9 @@ class Detection:
     """One detected object: box (u0, v0, u1, v1) in camera pixels, category name, confidence in [0, 1].
 
     ``votes``, set by ``Detector.find``: (A, 3) rows (u, v, p), every cell's centre in camera pixels and how
-    sure it is of the category against every other class: p = P(category) / (P(category) + the highest
-    probability of another class + ``VOTE_FLOOR``). A loose box holds other objects too (the box a horse lies on); the votes
-    on each object's pixels tell which one the category names (``BoxPrompt.votes``).
+    sure it is of the category against every other class (``VOTE_FLOOR``). A loose box holds other objects
+    too (the box a horse lies on); the votes on each object's pixels tell which one the category names
+    (``BoxPrompt.votes``).
     """
 
     box: tuple[float, float, float, float]
