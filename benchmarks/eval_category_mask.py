@@ -12,7 +12,7 @@ the votes changed the mask from right to wrong and from wrong to right.
 The default seeds (6000...) are held out from the detector's training (0...1001), the tests and the
 grasping evaluation (its scene seeds are 0...209049).
 
-    /work/venv/bin/python benchmarks/eval_category_mask.py [--seeds 6000-6099] [--scenes stacked] [--json out.json]
+    /work/venv/bin/python benchmarks/eval_category_mask.py [--seeds 6000-6099] [--scenes stacked ...] [--json out.json]
 """
 from __future__ import annotations
 
@@ -77,10 +77,10 @@ def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="6000-6099", help="inclusive range, e.g. 6000-6099")
-    parser.add_argument("--scenes", default=",".join(SCENES), help="scene types, comma-separated")
+    parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
     parser.add_argument("--json", help="also write the counts to this file")
     args = parser.parse_args(argv)
-    results = evaluate(parse_seeds(args.seeds), scenes=tuple(args.scenes.split(",")))
+    results = evaluate(parse_seeds(args.seeds), scenes=tuple(args.scenes))
     print(f"{'scene':<10} {'scenes':>6} {'found':>6} {'right: box':>11} {'box + votes':>12} {'lost':>5} {'gained':>7}")
     for scene, c in results.items():
         print(f"{scene:<10} {c['scenes']:>6} {c['found']:>6} {c['right_box']:>11} {c['right_votes']:>12} "

@@ -1,4 +1,4 @@
-"""SelectTarget: the target's mask (click -> point prompt; category -> detector box -> box prompt) and its grasp candidates."""
+"""SelectTarget: the target's mask (click -> point prompt; category -> detector box and votes -> box prompt) and its grasp candidates."""
 from __future__ import annotations
 
 import numpy as np
