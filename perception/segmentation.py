@@ -499,11 +499,11 @@ class Segmenter:
                 "no_object_in_box",
                 f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): no object fits inside it",
             )
-        in_box = [c for c in candidates if c[0] >= 1.0]
+        in_box = [c for c in candidates if c.in_box]
         if prompt.votes is not None and in_box:
             votes = np.asarray(prompt.votes, dtype=np.float64)
-            return max(in_box, key=lambda c: (self._vote(scene, c[1], votes), c[0]))[1]
-        return max(candidates, key=lambda c: c[0])[1]
+            return max(in_box, key=lambda c: (self._vote(scene, c.region, votes), c.fit)).region
+        return max(candidates, key=lambda c: (c.in_box, c.fit)).region
 
     def _vote(self, scene: "_Scene", region: "_Region", votes: np.ndarray) -> float:
         """Mean probability of the votes on the region's pixels, with ``box_vote_prior`` votes of 0 added."""
@@ -516,9 +516,8 @@ class Segmenter:
         on[within] = region.mask[i[within], j[within]]
         return float(votes[on, 2].sum() / (np.count_nonzero(on) + self.params.box_vote_prior))
 
-    def _box_candidates(self, scene: "_Scene", prompt: BoxPrompt) -> list[tuple[float, "_Region"]]:
-        """The objects of the parts with most pixels in the box, each with its fit to the box (box IoU, plus 1
-        when it lies within the box's margin), clipped to that margin."""
+    def _box_candidates(self, scene: "_Scene", prompt: BoxPrompt) -> list["_BoxCandidate"]:
+        """The objects of the parts with most pixels in the box, clipped to its margin, each with its fit."""
         p = self.params
         box = self._working_box(scene, prompt)
         rows, cols = scene.foreground.shape
@@ -561,9 +560,8 @@ class Segmenter:
                     continue
                 # A box holds all of its object's visible pixels: an object reaching out of it (beyond the
                 # margin) is something else, e.g. a long object lying on the boxed one.
-                if fit >= p.box_min_fit and np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total:
-                    fit += 1.0
-                candidates.append((fit, region))
+                within = fit >= p.box_min_fit and np.count_nonzero(region.mask) >= (1.0 - p.box_outside) * total
+                candidates.append(_BoxCandidate(region, fit, bool(within)))
         return candidates
 
     def _working_box(self, scene: "_Scene", prompt: BoxPrompt) -> tuple[float, float, float, float]:
@@ -678,6 +676,16 @@ class Segmenter:
         )
         mask[v0:v1, u0:u1] = block >= 0.5
         return mask
+
+
+@dataclass(frozen=True)
+class _BoxCandidate:
+    """An object a box prompt may mean: its region (clipped to the box's margin), its box IoU, and whether
+    it lies within the box (holds all its pixels within the margin, and is more than a speck)."""
+
+    region: "_Region"
+    fit: float
+    in_box: bool
 
 
 @dataclass
