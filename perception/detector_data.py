@@ -10,7 +10,11 @@ unlabelled (the detector learns to ignore them). Objects with fewer than
 
 The set is deterministic from its seed: image i is scene type
 ``scenes[i % len(scenes)]`` built with seed ``seed * 100000 + i``; the split
-is a seeded permutation. Output folder (outside git):
+is a seeded permutation. With ``per_category``, image i's scene holds an
+object of category ``CATEGORIES[i % 10]`` as the evaluation's scenes do (in a
+stacked scene it is the first object laid on a support): a set that shows
+every category on top of another as often as the others, where the mixed
+scenes show the rarest (horse) on a support least. Output folder (outside git):
 
     dataset.json        format, classes, image size, generator parameters,
                         per image {file, scene, seed, boxes [[u0, v0, u1, v1]], labels}, splits
@@ -41,6 +45,7 @@ class RenderConfig:
     image_size: tuple[int, int] = (320, 240)  # (width, height): half the default camera's 640x480
     min_pixels: int = 150  # visible pixels at camera resolution for an object to be labelled
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
+    per_category: bool = False  # image i holds category CATEGORIES[i % 10]
 
 
 def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) -> tuple[list[list[float]], list[int]]:
@@ -57,14 +62,16 @@ def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) 
     return boxes, labels
 
 
-def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int):
+def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None):
     """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
     from hardware.errors import SceneError
+    from hardware.sim import build_scene_spec
 
     for attempt in range(RESEED_ATTEMPTS):
         scene_seed = seed + attempt * RESEED_STRIDE
         try:
-            with workcell_class(scene=scene, seed=scene_seed, depth_noise=False) as cell:
+            spec = scene if category is None else build_scene_spec(scene, scene_seed, category=category)
+            with workcell_class(scene=spec, seed=scene_seed, depth_noise=False) as cell:
                 frame = cell.robot.camera.capture()
                 boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)
             return frame, boxes, labels, scene_seed
@@ -106,7 +113,8 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             if i in done:
                 continue
             scene = config.scenes[i % len(config.scenes)]
-            frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels)
+            category = CATEGORIES[i % len(CATEGORIES)] if config.per_category else None
+            frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels, category)
             h, w = frame.rgb.shape[:2]
             sx, sy = config.image_size[0] / w, config.image_size[1] / h
             image = cv2.resize(frame.rgb, config.image_size, interpolation=cv2.INTER_AREA)

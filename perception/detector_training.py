@@ -98,6 +98,31 @@ def load_dataset(folder: str | Path, input_size: tuple[int, int]) -> DetectionDa
     return DetectionData(images, boxes, labels, splits, classes, tuple(input_size), summary)
 
 
+def combine_datasets(sets: list[DetectionData]) -> DetectionData:
+    """One data set of several (same classes and input size): images appended in order, each keeps its split."""
+    if len(sets) == 1:
+        return sets[0]
+    first = sets[0]
+    images, boxes, labels = [], [], []
+    splits: dict[str, list[int]] = {}
+    for data in sets:
+        if data.classes != first.classes or data.input_size != first.input_size:
+            raise PerceptionError("bad_data", "data sets with different classes or input sizes cannot be combined")
+        offset = len(images)
+        images += data.images
+        boxes += data.boxes
+        labels += data.labels
+        for name, ids in data.splits.items():
+            splits.setdefault(name, []).extend(offset + i for i in ids)
+    return DetectionData(images, boxes, labels, splits, first.classes, first.input_size, {"sets": [d.info for d in sets]})
+
+
+def data_commands(data: DetectionData) -> list[str]:
+    """The commands that rendered the data set(s), in order."""
+    infos = data.info.get("sets", [data.info])
+    return [info["command"] for info in infos if info.get("command")]
+
+
 def augment(image: np.ndarray, boxes: np.ndarray, labels: np.ndarray, rng: np.random.Generator):
     """Random flips, HSV jitter and a small scale/shift; boxes follow, boxes pushed mostly out of view are dropped."""
     h, w = image.shape[:2]

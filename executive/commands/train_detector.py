@@ -27,9 +27,16 @@ def _command_line() -> str:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--data", type=Path, required=True, help="data set folder (written by --generate; keep it outside git)")
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="data set folder (written by --generate; keep it outside git); to train, several folders are combined")
     parser.add_argument("--out", type=Path, help="weights file to write (+ .json metadata, .ckpt checkpoint, .log.jsonl per-epoch log)")
-    parser.add_argument("--generate", type=int, metavar="N", help="first render N images of cluttered and stacked scenes into --data")
+    parser.add_argument("--generate", type=int, metavar="N", help="first render N images of --scenes into --data")
+    parser.add_argument("--scenes", nargs="+", choices=("single", "cluttered", "stacked"), default=("cluttered", "stacked"),
+                        help="with --generate: scene types, taken in turn (default cluttered stacked)")
+    parser.add_argument("--per-category", action="store_true",
+                        help="with --generate: image i holds category i mod 10 (in a stacked scene, on a support), as the evaluation's scenes do")
+    parser.add_argument("--init", type=Path, metavar="WEIGHTS",
+                        help="fine-tune these detector weights (pruned or not, their shapes kept) instead of training a new network")
     parser.add_argument("--seed", type=int, default=0, help="seed of the rendered data set and of training (default 0)")
     parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument("--batch-size", type=int, default=16)
@@ -42,7 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from perception.detector import DetectorConfig, DetectorNet, save_weights
     from perception.detector_data import RenderConfig, render_dataset
-    from perception.detector_training import TrainConfig, evaluate, load_dataset, metadata_for, train
+    from perception.detector_training import (
+        TrainConfig, combine_datasets, data_commands, evaluate, load_dataset, load_for_training, metadata_for, train,
+    )
     from perception.errors import PerceptionError
 
     if args.generate is None and args.out is None:
@@ -50,17 +59,24 @@ def run(args: argparse.Namespace) -> int:
     if args.generate is not None:
         if args.generate < 10:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
-        render_dataset(args.data, RenderConfig(n_images=args.generate, seed=args.seed), command=_command_line())
+        if len(args.data) != 1:
+            raise UserError("--generate renders into one --data folder; give one")
+        config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category)
+        render_dataset(args.data[0], config, command=_command_line())
     if args.out is None:
         return 0
 
     out = Path(args.out)
+    net_config = DetectorConfig(input_size=args.input_size)
     try:
-        data = load_dataset(args.data, args.input_size)
+        if args.init is not None:
+            model, init_metadata = load_for_training(args.init)
+            net_config = DetectorConfig(input_size=tuple(init_metadata["input_size"]))
+        data = combine_datasets([load_dataset(folder, net_config.input_size) for folder in args.data])
     except PerceptionError as exc:
         raise UserError(str(exc)) from exc
-    net_config = DetectorConfig(input_size=args.input_size)
-    model = DetectorNet(net_config)
+    if args.init is None:
+        model = DetectorNet(net_config)
     train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
     out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")
@@ -71,8 +87,15 @@ def run(args: argparse.Namespace) -> int:
     print(f"test split ({metrics['test']['images']} images): mAP50 {metrics['test']['mAP50']:.3f}  mAP50-95 {metrics['test']['mAP50-95']:.3f}")
     for name, m in metrics["test"]["per_class"].items():
         print(f"  {name:10s} AP50 {m['AP50']:.3f}  AP50-95 {m['AP50-95']:.3f}  ({m['instances']} instances)")
-    commands = [c for c in (data.info.get("command"), _command_line()) if c]
-    extra = {"training": {**vars(train_config), "final_epoch": history[-1] if history else None}, "metrics": metrics, "commands": commands}
-    save_weights(ema_model, out, metadata_for(ema_model, data, net_config, extra))
+    training = {**vars(train_config), "final_epoch": history[-1] if history else None}
+    if args.init is None:
+        extra = {"training": training, "metrics": metrics, "commands": data_commands(data) + [_command_line()]}
+        metadata = metadata_for(ema_model, data, net_config, extra)
+    else:  # the fine-tuned weights keep the history of the ones they started from (training, pruning)
+        earlier = list(init_metadata.get("commands", []))
+        commands = earlier + [c for c in data_commands(data) if c not in earlier] + [_command_line()]
+        metadata = {**init_metadata, "data": data.info, "fine_tuning": {**training, "init": str(args.init)},
+                    "metrics": metrics, "commands": commands}
+    save_weights(ema_model, out, metadata)
     print(f"wrote {out} and {out.with_suffix('.json')}")
     return 0

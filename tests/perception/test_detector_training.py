@@ -9,6 +9,7 @@ from perception.detector import CATEGORIES, DetectorConfig, DetectorNet
 from perception.detector_training import (
     TrainConfig,
     average_precision,
+    combine_datasets,
     augment,
     load_dataset,
     match_detections,
@@ -93,3 +94,39 @@ def test_missing_data_folder_names_the_index(tmp_path):
     with pytest.raises(PerceptionError, match="dataset.json") as err:
         load_dataset(tmp_path, (160, 128))
     assert err.value.reason == "missing_data"
+
+
+def test_combined_data_sets_keep_each_images_split(tmp_path):
+    first = load_dataset(write_synthetic_dataset(tmp_path / "a", 10, size=(160, 120), seed=1), TINY.input_size)
+    second = load_dataset(write_synthetic_dataset(tmp_path / "b", 20, size=(160, 120), seed=2), TINY.input_size)
+    both = combine_datasets([first, second])
+    assert len(both.images) == 30
+    for split in ("train", "val", "test"):
+        assert both.subset(split) == first.subset(split) + [10 + i for i in second.subset(split)]
+    assert both.boxes[10] is second.boxes[0] and both.info == {"sets": [first.info, second.info]}
+    smaller = load_dataset(tmp_path / "b", (96, 64))
+    with pytest.raises(PerceptionError, match="cannot be combined"):
+        combine_datasets([first, smaller])
+
+
+def test_fine_tuning_keeps_the_pruned_shapes_and_the_history_of_the_weights(tmp_path, monkeypatch):
+    from executive.cli import main
+    from perception.detector import load_network, save_weights
+    from perception.detector_training import metadata_for
+    from perception.pruning import prune_step
+
+    folders = [write_synthetic_dataset(tmp_path / name, 12, size=(160, 120), seed=k) for k, name in enumerate("ab")]
+    data = load_dataset(folders[0], TINY.input_size)
+    pruned = prune_step(DetectorNet(TINY), TINY.input_size, 0.0, 0.5)
+    init = tmp_path / "pruned.pt"
+    save_weights(pruned, init, metadata_for(pruned, data, TINY, {"commands": ["train", "prune"], "pruning": {"ratio": 0.5}}))
+    out = tmp_path / "tuned.pt"
+    argv = ["train-detector", "--data", *map(str, folders), "--init", str(init), "--out", str(out), "--epochs", "1", "--batch-size", "4"]
+    monkeypatch.setattr("sys.argv", ["executive", *argv])  # the command line recorded in the metadata
+    assert main(argv) == 0
+    tuned, metadata = load_network(out)
+    assert {k: v.shape for k, v in tuned.state_dict().items()} == {k: v.shape for k, v in pruned.state_dict().items()}
+    assert not all(torch.equal(a, b) for a, b in zip(tuned.state_dict().values(), pruned.state_dict().values()))
+    assert metadata["pruning"] == {"ratio": 0.5} and metadata["fine_tuning"]["init"] == str(init)
+    assert metadata["commands"][:2] == ["train", "prune"] and "--init" in metadata["commands"][-1]
+    assert len(metadata["data"]["sets"]) == 2 and metadata["metrics"]["test"]["images"] == 6
