@@ -9,7 +9,7 @@ when its IoU with an object of the category (renderer ground truth) is at least 
 type: scenes, found (the detector returned a box), right without and with the votes, and the scenes where
 the votes changed the mask from right to wrong and from wrong to right.
 
-The default seeds (6000...) are held out from the detector's training (0...1001), the tests and the
+The default seeds (6000...) are held out from the detector's training (0...1001, 300000...300999), the tests and the
 grasping evaluation (its scene seeds are 0...209049).
 
     /work/venv/bin/python benchmarks/eval_category_mask.py [--seeds 6000-6099] [--scenes stacked ...] [--json out.json]

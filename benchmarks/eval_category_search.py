@@ -8,7 +8,7 @@ overlaps one of its objects (box IoU >= 0.5), *searched* when only the search be
 of its objects, *missed* when nothing is returned. A category not in the scene counts a *false alarm*
 when anything is returned for it, split by whether the detection or only the search returned it.
 
-The default seeds (5000...) are held out from the detector's training (0...1001) and the tests.
+The default seeds (5000...) are held out from the detector's training (0...1001, 300000...300999) and the tests.
 
     /work/venv/bin/python benchmarks/eval_category_search.py [--seeds 5000-5099] [--json out.json]
 """

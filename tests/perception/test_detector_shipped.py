@@ -9,7 +9,7 @@ from perception.errors import PerceptionError
 
 torch.set_num_threads(1)
 pytestmark = pytest.mark.skipif(not DEFAULT_WEIGHTS.is_file(), reason="shipped detector weights not trained yet")
-SCENES = [("cluttered", 424242), ("stacked", 424243)]  # training images use seeds 0..1001
+SCENES = [("cluttered", 424242), ("stacked", 424243)]  # training images use seeds 0..1001 and 300000..300999
 
 
 @pytest.fixture(scope="module")
