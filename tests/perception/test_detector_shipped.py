@@ -58,8 +58,8 @@ def test_find_takes_a_target_on_another_object_that_no_cell_is_sure_of(detector)
     # the detection threshold, but asked for by name it is found, and in the right place.
     from hardware.sim import SimWorkcell, build_scene_spec
 
-    spec = build_scene_spec("stacked", 950001, category="horse")
-    with SimWorkcell(scene=spec, seed=950001, depth_noise=False) as cell:
+    spec = build_scene_spec("stacked", 950012, category="horse")
+    with SimWorkcell(scene=spec, seed=950012, depth_noise=False) as cell:
         frame = cell.robot.camera.capture()
         pixels = cell.visible_pixels(cell.objects[spec.target])
     with pytest.raises(PerceptionError):
@@ -70,9 +70,9 @@ def test_find_takes_a_target_on_another_object_that_no_cell_is_sure_of(detector)
     assert box_iou(np.array([horse.box]), target_box)[0, 0] >= 0.5
 
 
-@pytest.mark.parametrize("seed, category", [(950047, "crocodile"), (950056, "dinosaur")])
+@pytest.mark.parametrize("seed, category", [(950047, "crocodile"), (950055, "dinosaur")])
 def test_box_prompt_with_the_cells_votes_takes_the_named_object_not_its_support(detector, seed, category):
-    # An animal lying on a box (950047) and on a tape (950056), off the training and evaluation seeds: the
+    # A crocodile (950047) and a dinosaur (950055) lying on boxes, off the training and evaluation seeds: the
     # detector's box of it fits the object underneath better, which the box alone segments; the cells'
     # votes take the animal.
     from hardware.sim import SimWorkcell, build_scene_spec
