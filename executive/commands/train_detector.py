@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--per-category", action="store_true",
                         help="with --generate: image i holds category i mod 10 (in a stacked scene, on a support), as the evaluation's scenes do")
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
-                        help="fine-tune these detector weights (pruned or not, their shapes kept) instead of training a new network")
+                        help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")
     parser.add_argument("--seed", type=int, default=0, help="seed of the rendered data set and of training (default 0)")
     parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument("--batch-size", type=int, default=16)

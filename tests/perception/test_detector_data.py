@@ -10,7 +10,7 @@ def test_per_category_images_hold_their_category_on_a_support(tmp_path):
     index = render_dataset(tmp_path, config, log=lambda s: None, command="executive train-detector --generate 2")
     assert [e["scene"] for e in index["images"]] == ["stacked", "stacked"]
     for i, entry in enumerate(index["images"]):
-        assert CATEGORIES.index(CATEGORIES[i]) in entry["labels"], entry
+        assert i in entry["labels"], f"image {i} lacks a {CATEGORIES[i]}: {entry}"
         assert (tmp_path / entry["file"]).is_file()
     saved = json.loads((tmp_path / "dataset.json").read_text())
     assert saved["generator"]["per_category"] is True and saved["command"].startswith("executive train-detector")

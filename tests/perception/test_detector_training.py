@@ -9,8 +9,8 @@ from perception.detector import CATEGORIES, DetectorConfig, DetectorNet
 from perception.detector_training import (
     TrainConfig,
     average_precision,
-    combine_datasets,
     augment,
+    combine_datasets,
     load_dataset,
     match_detections,
     mean_average_precision,
