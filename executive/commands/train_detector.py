@@ -69,14 +69,14 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     net_config = DetectorConfig(input_size=args.input_size)
     try:
-        if args.init is not None:
+        if args.init is None:
+            model = DetectorNet(net_config)
+        else:
             model, init_metadata = load_for_training(args.init)
             net_config = DetectorConfig(input_size=tuple(init_metadata["input_size"]))
         data = combine_datasets([load_dataset(folder, net_config.input_size) for folder in args.data])
     except PerceptionError as exc:
         raise UserError(str(exc)) from exc
-    if args.init is None:
-        model = DetectorNet(net_config)
     train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
     out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")
