@@ -14,8 +14,15 @@ from perception.errors import PerceptionError
 EXIT_USAGE = 2
 
 
+class _Parser(argparse.ArgumentParser):
+    """Reports a bad argument in one line (the usage block is one --help away), exit 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="executive",
         description="Target-oriented grasp executive: a py-trees grasp cycle for a simulated or real Kinova Jaco2.",
     )

@@ -7,3 +7,9 @@ from pathlib import Path
 DEFAULT_SCENE = str(Path(__file__).resolve().parents[1] / "hardware" / "sim" / "default_scene.json")
 DEFAULT_SEED = 0
 DEFAULT_TICK_HZ = 30.0
+# Ticks per second of robot time: at 1 Hz a tick is still short enough to act on a signal within a second,
+# and beyond 1 kHz the tree's own overhead outgrows the physics it paces.
+MIN_TICK_HZ, MAX_TICK_HZ = 1.0, 1000.0
+# TCP clients (--listen): how many are served at once, and how long a silent one is kept.
+DEFAULT_MAX_CLIENTS = 8
+DEFAULT_IDLE_TIMEOUT_S = 300.0

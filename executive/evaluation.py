@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field, replace
@@ -224,21 +225,39 @@ def trial_result(data: dict) -> TrialResult:
 
 def append_journal(path: Path, result: TrialResult) -> None:
     """One line per finished trial, so an interrupted evaluation keeps what it measured (see ``read_journal``)."""
-    with open(path, "a") as f:
+    with open(path, "a", encoding="utf-8") as f:
         f.write(json.dumps(asdict(result)) + "\n")
 
 
-def read_journal(path: Path) -> dict[TrialSpec, TrialResult]:
-    """The trials a journal holds, by spec; a line cut off by an interrupted run is ignored."""
+def read_journal(path: Path) -> tuple[dict[TrialSpec, TrialResult], int]:
+    """The trials a journal holds, by spec, and how many of its lines were damaged (cut off by an
+    interrupted run, or not UTF-8 or not a trial at all): those are skipped, never fatal."""
     done: dict[TrialSpec, TrialResult] = {}
-    if path.is_file():
-        for line in path.read_text().splitlines():
-            try:
-                result = trial_result(json.loads(line))
-            except (ValueError, TypeError, KeyError):
-                continue
-            done[result.spec] = result
-    return done
+    damaged = 0
+    if not path.is_file():
+        return done, damaged
+    for raw in path.read_bytes().splitlines():
+        if not raw.strip():
+            continue
+        try:
+            result = trial_result(json.loads(raw.decode("utf-8")))
+        except (ValueError, TypeError, KeyError, AttributeError, RecursionError):  # UnicodeDecodeError is a ValueError
+            damaged += 1
+            continue
+        done[result.spec] = result
+    return done, damaged
+
+
+def rewrite_journal(path: Path, results: list[TrialResult]) -> None:
+    """Replace the journal by ``results`` in one step: written beside it, then renamed over it, so a kill at
+    any moment leaves either the old journal or the new one, never a partial one."""
+    temporary = path.with_name(path.name + ".tmp")
+    with open(temporary, "w", encoding="utf-8") as f:
+        for result in results:
+            f.write(json.dumps(asdict(result)) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(temporary, path)
 
 
 def _unjudged(spec, reason, instruction, detection_correct=None) -> TrialResult:

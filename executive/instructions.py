@@ -23,13 +23,21 @@ Blank lines are not instructions and get no acknowledgement.
 from __future__ import annotations
 
 import json
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
 MAX_LINE_LENGTH = 1024  # bytes; a longer line is rejected as over-long
+# An instruction is one flat JSON object; deeper nesting is refused before decoding, so no line can
+# exhaust the decoder's recursion.
+MAX_JSON_DEPTH = 2
+MAX_NUMBER_DIGITS = 12  # no pixel or id needs more; a longer literal is refused before conversion
+MAX_ID = 2**31 - 1
 
 GRASP_OPS = ("click", "grasp")
 CONTROL_OPS = ("cancel", "stop", "status", "subscribe", "quit")
+# The JSON fields each op may carry besides "op"; any other field is a mistake worth reporting.
+FIELDS = {"click": {"u", "v"}, "grasp": {"category"}, "cancel": {"id"}}
 
 
 class InstructionError(Exception):
@@ -68,25 +76,74 @@ class Instruction:
         return {"op": "grasp", "category": self.category}
 
 
-def _as_int(value, what: str) -> int:
-    if isinstance(value, bool):
-        raise InstructionError("malformed", f"{what} must be an integer pixel, got {value!r}")
+def shorten(value, limit: int = 40) -> str:
+    """``repr(value)`` cut to ``limit`` characters, so a message about a value stays one short line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _as_int(value, what: str, low: int, high: int) -> int:
+    """An integer from a JSON number or a word of text; ``what`` names it in the message."""
+    problem = f"{what} must be an integer, got {shorten(value)}"
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        raise InstructionError("malformed", problem)
+    if isinstance(value, str) and len(value.strip().lstrip("+-").lstrip("0")) > MAX_NUMBER_DIGITS:
+        raise InstructionError("malformed", f"{what}: {shorten(value)} has more than {MAX_NUMBER_DIGITS} digits")
     try:
         number = float(value)
-    except (TypeError, ValueError):
-        raise InstructionError("malformed", f"{what} must be an integer pixel, got {value!r}") from None
-    if not number.is_integer():
-        raise InstructionError("malformed", f"{what} must be an integer pixel, got {value!r}")
+    except (ValueError, OverflowError):
+        raise InstructionError("malformed", problem) from None
+    if not math.isfinite(number) or not number.is_integer():
+        raise InstructionError("malformed", problem)
+    if not low <= number <= high:
+        raise InstructionError("out_of_range", f"{what} must be in {low}..{high}, got {shorten(value)}")
     return int(number)
 
 
+def _json_depth(text: str) -> int:
+    """How deeply arrays and objects nest in ``text`` (brackets inside strings do not count)."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif char == "\\":
+                escaped = True
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+def _json_integer(literal: str) -> int:
+    if len(literal.lstrip("-")) > MAX_NUMBER_DIGITS:
+        raise InstructionError("malformed", f"number {shorten(literal)} has more than {MAX_NUMBER_DIGITS} digits")
+    return int(literal)
+
+
+def _json_constant(name: str):
+    raise InstructionError("malformed", f"{name} is not a number an instruction can use")
+
+
 def _from_json(line: str) -> dict:
+    if _json_depth(line) > MAX_JSON_DEPTH:
+        raise InstructionError("malformed", f"JSON nested deeper than {MAX_JSON_DEPTH} levels; an instruction is one flat object")
     try:
-        obj = json.loads(line)
+        obj = json.loads(line, parse_int=_json_integer, parse_constant=_json_constant)
     except json.JSONDecodeError as exc:
         raise InstructionError("malformed", f"not valid JSON ({exc.msg} at column {exc.colno})") from None
     if not isinstance(obj, dict) or not isinstance(obj.get("op"), str):
         raise InstructionError("malformed", 'a JSON instruction must be an object with a string "op"')
+    unknown = sorted(set(obj) - {"op"} - FIELDS.get(obj["op"].lower(), set()))
+    if unknown:
+        raise InstructionError("malformed", f"{shorten(obj['op'], 20)} takes no field {shorten(unknown[0], 30)}")
     return obj
 
 
@@ -107,7 +164,7 @@ def _from_text(line: str) -> dict:
             raise InstructionError("malformed", "usage: cancel [ID]")
         return {"op": op, "id": args[0]} if args else {"op": op}
     if args:
-        raise InstructionError("malformed", f"usage: {op} (takes no arguments)")
+        raise InstructionError("malformed", f"usage: {shorten(op, 20)} (takes no arguments)")
     return {"op": op}
 
 
@@ -115,6 +172,7 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
     """Parse one instruction line; raise InstructionError(reason, message) when it is not valid.
 
     image_size is (width, height) of the camera image; categories the names the detector knows.
+    Whatever the line, the outcome is a Request or an InstructionError with a one-line message.
     """
     if isinstance(line, bytes):
         if len(line) > MAX_LINE_LENGTH:
@@ -123,7 +181,7 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
             line = line.decode("utf-8")
         except UnicodeDecodeError:
             raise InstructionError("malformed", "instruction is not UTF-8 text") from None
-    if len(line.encode("utf-8")) > MAX_LINE_LENGTH:
+    if len(line.encode("utf-8", "surrogatepass")) > MAX_LINE_LENGTH:
         raise InstructionError("line_too_long", f"instruction longer than {MAX_LINE_LENGTH} bytes")
     line = line.strip()
     if not line:
@@ -133,12 +191,17 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
     if op == "click":
         if "u" not in fields or "v" not in fields:
             raise InstructionError("malformed", 'a click needs "u" and "v" pixel coordinates')
-        u, v = _as_int(fields["u"], "u"), _as_int(fields["v"], "v")
         width, height = image_size
-        if not (0 <= u < width and 0 <= v < height):
+        try:
+            u = _as_int(fields["u"], "u", 0, width - 1)
+            v = _as_int(fields["v"], "v", 0, height - 1)
+        except InstructionError as exc:
+            if exc.reason != "out_of_range":
+                raise
             raise InstructionError(
-                "outside_image", f"pixel ({u}, {v}) is outside the {width}x{height} camera image"
-            )
+                "outside_image", f"pixel ({shorten(fields['u'], 16)}, {shorten(fields['v'], 16)}) is outside the "
+                                 f"{width}x{height} camera image"
+            ) from None
         return Request("click", u=u, v=v)
     if op == "grasp":
         category = fields.get("category")
@@ -147,16 +210,16 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
         category = category.lower()
         if category not in categories:
             raise InstructionError(
-                "unknown_category", f"unknown category {category!r}; known categories: {', '.join(categories)}"
+                "unknown_category", f"unknown category {shorten(category)}; known categories: {', '.join(categories)}"
             )
         return Request("grasp", category=category)
     if op == "cancel":
         target = fields.get("id")
-        return Request("cancel", target_id=None if target is None else _as_int(target, "id"))
+        return Request("cancel", target_id=None if target is None else _as_int(target, "id", 1, MAX_ID))
     if op in CONTROL_OPS:
         return Request(op)
     raise InstructionError(
-        "malformed", f"unknown instruction {op!r}; expected one of: {', '.join(GRASP_OPS + CONTROL_OPS)}"
+        "malformed", f"unknown instruction {shorten(op, 30)}; expected one of: {', '.join(GRASP_OPS + CONTROL_OPS)}"
     )
 
 
@@ -210,6 +273,10 @@ class InstructionQueue:
         dropped = list(self.pending)
         self.pending.clear()
         return dropped
+
+    def serves(self, client: str) -> bool:
+        """Whether an instruction of ``client`` is running or queued."""
+        return any(i.client == client for i in ([self.current] if self.current else []) + list(self.pending))
 
     def cancel_reason(self, instruction_id: int) -> str | None:
         return self.cancelled.get(instruction_id)

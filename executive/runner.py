@@ -23,12 +23,14 @@ moving arm is stopped), so the arm stops before the next physics step; a
 """
 from __future__ import annotations
 
+import math
 import queue
+import traceback
 from typing import Callable
 
 import py_trees
 
-from executive.defaults import DEFAULT_TICK_HZ
+from executive.defaults import DEFAULT_TICK_HZ, MAX_TICK_HZ, MIN_TICK_HZ
 from executive.instructions import GRASP_OPS, InstructionError, parse_line
 from executive.stack import Stack
 
@@ -37,32 +39,55 @@ IDLE_POLL_S = 0.1  # wall seconds between interrupt checks while idle
 
 
 class Runner:
-    """Drives one tree on one stack. Thread-safe entry points: ``submit``, ``end_of_input``, ``interrupt``."""
+    """Drives one tree on one stack.
+
+    Thread-safe entry points (channels and signal handlers call these; the work
+    happens on the loop's thread): ``submit`` / ``submit_lines``, ``refuse_line``,
+    ``end_of_input``, ``connect``, ``disconnect``, ``interrupt``.
+    """
 
     def __init__(
         self, tree: py_trees.trees.BehaviourTree, stack: Stack, tick_hz: float = DEFAULT_TICK_HZ, reproducible: bool = True
     ):
-        if tick_hz <= 0:
-            raise ValueError(f"tick rate must be positive, got {tick_hz}")
+        if not (math.isfinite(tick_hz) and MIN_TICK_HZ <= tick_hz <= MAX_TICK_HZ):
+            raise ValueError(f"tick rate must be {MIN_TICK_HZ:g}..{MAX_TICK_HZ:g} Hz, got {tick_hz}")
         self.tree = tree
         self.stack = stack
         self.dt = 1.0 / tick_hz
         self.reproducible = reproducible
         self.inbox: queue.Queue = queue.Queue()
-        self.closers: dict[str, Callable[[], None]] = {}  # client -> close its connection (TCP)
         self.quitting = False
         self.ticks = 0
+        self._closers: dict[str, Callable[[], None]] = {}  # client -> close its connection once flushed (TCP)
+        self._leaving: set[str] = set()  # clients that sent quit or closed: closed once their cycles reported
         self._interrupted: int | None = None
         self._is_set_up = False
 
     # -- thread-safe entry points ------------------------------------------------------------
     def submit(self, line: str | bytes, client: str = "stdin") -> None:
         """Hand one instruction line to the loop (from any thread)."""
-        self.inbox.put((client, line))
+        self.submit_lines([line], client)
+
+    def submit_lines(self, lines: list[str | bytes], client: str = "stdin") -> None:
+        """Hand several lines at once: the loop handles them together, in order."""
+        if lines:
+            self.inbox.put(("lines", client, list(lines)))
+
+    def refuse_line(self, client: str, reason: str, message: str, line: str | bytes) -> None:
+        """A channel's own verdict on a line it will not pass on: the client gets it as a rejection ack."""
+        self.inbox.put(("refuse", client, (reason, message, line)))
 
     def end_of_input(self, client: str = "stdin") -> None:
-        """The client's input ended: for stdin this is like ``quit``."""
-        self.inbox.put((client, None))
+        """The client's input ended: like ``quit`` (stdin: the executive; TCP: that connection), without an ack."""
+        self.inbox.put(("end", client, None))
+
+    def connect(self, client: str, send: Callable[[dict], None], close: Callable[[], None]) -> None:
+        """A new connection: its replies go through ``send``; ``close`` ends it after what was sent."""
+        self.inbox.put(("connect", client, (send, close)))
+
+    def disconnect(self, client: str) -> None:
+        """The connection is gone: nothing more is sent to it (its queued cycles still run and log)."""
+        self.inbox.put(("gone", client, None))
 
     def interrupt(self, code: int = 130) -> None:
         """Ctrl-C / SIGTERM: stop the arm and leave the loop at the next iteration with ``code``."""
@@ -79,6 +104,7 @@ class Runner:
         self.handle_inbox()
         self.tree.tick()
         self.ticks += 1
+        self._close_finished_clients()
         if self.reproducible:
             while not self.stack.wait_for_work(timeout=0.1):
                 if self._interrupted is not None:
@@ -100,16 +126,15 @@ class Runner:
                     self._handle_item(*self.inbox.get(timeout=IDLE_POLL_S))
                 except queue.Empty:
                     pass
-                if self.finished:
-                    self.stack.robot.arm.stop()
-                    return EXIT_OK
-                continue
-            try:
-                self.step()
-            except BaseException:
-                self.stack.robot.arm.stop()  # whatever went wrong, the arm does not keep moving
-                raise
+                self._close_finished_clients()
+            else:
+                try:
+                    self.step()
+                except BaseException:
+                    self.stack.robot.arm.stop()  # whatever went wrong, the arm does not keep moving
+                    raise
             if self.finished:
+                self.handle_inbox()  # lines that came after quit are answered, not lost
                 self.stack.robot.arm.stop()
                 return EXIT_OK
 
@@ -141,21 +166,44 @@ class Runner:
                 return
             self._handle_item(*item)
 
-    def _handle_item(self, client: str, line: str | bytes | None) -> None:
-        if line is not None:
-            self.handle_line(line, client)
-        elif client == "stdin":
-            self.quitting = True
-        else:  # a TCP client left: its queued cycles still run, their results go to the log only
+    def _handle_item(self, kind: str, client: str, payload) -> None:
+        if kind == "lines":
+            for line in payload:
+                self.handle_line(line, client)
+        elif kind == "refuse":
+            reason, message, line = payload
+            self._reject(client, reason, message, line)
+        elif kind == "end":
+            if client == "stdin":
+                self.quitting = True
+            else:
+                self._leaving.add(client)
+        elif kind == "connect":
+            send, close = payload
+            self.stack.events.replies[client] = send
+            self._closers[client] = close
+        elif kind == "gone":
             self.stack.events.replies.pop(client, None)
             self.stack.events.subscribers.pop(client, None)
-            self.closers.pop(client, None)
+            self._closers.pop(client, None)
+            self._leaving.discard(client)
+
+    def _close_finished_clients(self) -> None:
+        """Close the connections that said quit once the results of their own instructions have gone out."""
+        for client in list(self._leaving):
+            if not self.stack.instructions.serves(client):
+                self._leaving.discard(client)
+                self.stack.events.replies.pop(client, None)
+                self.stack.events.subscribers.pop(client, None)
+                close = self._closers.pop(client, None)
+                if close is not None:
+                    close()
 
     def _ack(self, client: str, **fields) -> dict:
         return self.stack.events.emit("ack", to=client, **fields)
 
     def _reject(self, client: str, reason: str, message: str, line) -> dict:
-        text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line
+        text = line.decode("utf-8", "replace") if isinstance(line, bytes) else str(line)
         return self._ack(client, accepted=False, reason=reason, message=message, line=text[:200].strip())
 
     def _result_without_cycle(self, instruction, reason: str, message: str) -> None:
@@ -166,9 +214,22 @@ class Runner:
         self.stack.instructions.finish(instruction.id)
 
     def handle_line(self, line: str | bytes, client: str) -> None:
+        """Answer one line with exactly one ack (none for a blank line), whatever the line holds."""
+        try:
+            self._handle_line(line, client)
+        except Exception as exc:  # a bug costs this line its instruction, never the executive or other clients
+            traceback.print_exc()
+            self._reject(client, "internal_error", f"{type(exc).__name__}: {exc}"[:200], line)
+
+    def _handle_line(self, line: str | bytes, client: str) -> None:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line
         if not text.strip():
             return  # a blank line is not an instruction
+        if self.quitting or client in self._leaving:
+            who = "the executive is finishing its queued cycles and will exit" if self.quitting \
+                else "this connection sent quit; open a new one"
+            self._reject(client, "after_quit", f"{who}: the line was not run", line)
+            return
         queue_ = self.stack.instructions
         try:
             request = parse_line(line, self.stack.image_size, self.stack.categories)
@@ -205,9 +266,8 @@ class Runner:
             self._ack(client, accepted=True, id=queue_.new_id(), op="subscribe")
         elif request.op == "quit":
             self._ack(client, accepted=True, id=queue_.new_id(), op="quit", pending=len(queue_.pending) + (queue_.current is not None))
-            if client in self.closers:
-                self.stack.events.subscribers.pop(client, None)
-                self.closers[client]()
+            if client in self._closers:
+                self._leaving.add(client)
             else:
                 self.quitting = True
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import math
 import typing
 import xml.parsers.expat
 from dataclasses import dataclass, field
@@ -26,11 +27,17 @@ from py_trees.parsers import behaviour_tree_xml as bt_xml
 from py_trees.ports import CONST_PREFIX, PortsMixin
 from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
+from executive.behaviours.ports import NumberPort
 from executive.errors import UserError
 
 COMPOSITE_ATTRIBUTES = {"name", "memory", "policy"}
 PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
 NON_CONFIG_PARAMETERS = {"self", "name", "child", "children", "behaviour_class_name", "args", "kwargs"}
+MAX_TREE_DEPTH = 64  # element nesting; deeper is a generated file, and py_trees' parser recurses per level
+MAX_TREE_FILE_BYTES = 1 << 20
+# Ranges of py_trees' own decorators' arguments (the project's nodes declare theirs beside their ports).
+BUILTIN_BOUNDS = {"Retry": {"num_failures": (1, 100)}, "Repeat": {"num_success": (-1, 10_000)},
+                  "Timeout": {"duration": (0.0, 86_400.0)}}
 TREE_FILE = Path(__file__).resolve().parent.parent / "trees" / "grasp_cycle.xml"
 
 
@@ -51,22 +58,35 @@ def _error(element: Element | None, file: Path, message: str) -> UserError:
 
 
 def read_elements(path: Path) -> Element:
-    """Parse an XML file into Elements with line numbers; a syntax error names its line and column."""
+    """Parse an XML file into Elements with line numbers; a syntax error names its line and column.
+
+    Refused with FILE:LINE as well: a DOCTYPE (entities could pull in other files or expand without bound;
+    a tree file needs none), nesting deeper than MAX_TREE_DEPTH and files over MAX_TREE_FILE_BYTES.
+    """
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise UserError(f"{path}: cannot read tree file ({exc.strerror}); pass an existing BehaviorTree.CPP XML file") from None
+    if len(data) > MAX_TREE_FILE_BYTES:
+        raise UserError(f"{path}: {len(data)} bytes is not a tree file (at most {MAX_TREE_FILE_BYTES})")
     parser = xml.parsers.expat.ParserCreate()
     open_elements: list[Element] = []
     roots: list[Element] = []
 
+    def refuse(message: str) -> None:
+        raise UserError(f"{path}:{parser.CurrentLineNumber}: {message}")
+
     def start(tag: str, attrib: dict) -> None:
+        if len(open_elements) >= MAX_TREE_DEPTH:
+            refuse(f"elements nested deeper than {MAX_TREE_DEPTH} levels; split the tree into <SubTree>s")
         element = Element(tag, dict(attrib), parser.CurrentLineNumber, path)
         (open_elements[-1].children if open_elements else roots).append(element)
         open_elements.append(element)
 
     parser.StartElementHandler = start
     parser.EndElementHandler = lambda tag: open_elements.pop()
+    parser.StartDoctypeDeclHandler = lambda *_: refuse("a DOCTYPE is not allowed in a tree file (no entities); remove it")
+    parser.SetParamEntityParsing(xml.parsers.expat.XML_PARAM_ENTITY_PARSING_NEVER)
     try:
         parser.Parse(data, True)
     except xml.parsers.expat.ExpatError as exc:
@@ -116,22 +136,33 @@ def _is_key(element: Element, attribute: str, value: str) -> bool:
         raise _error(element, element.file, f"{element.tag}: {attribute}={value!r} is not a valid key (write {{key}})") from None
 
 
-def _check_value(element: Element, attribute: str, value: str, data_type, what: str) -> None:
+def _check_value(element: Element, attribute: str, value: str, data_type, what: str, bounds=None) -> None:
+    """The value converts to ``data_type``; a number is finite and within ``bounds`` (low, high) if given."""
     if data_type is None or data_type is str:
         return
     try:
-        ok, _ = convert_str_to_type(value, data_type)
+        ok, converted = convert_str_to_type(value, data_type)
     except Exception:  # the converters raise ValueError, TypeError, ImportError ... for a bad value
-        ok = False
+        ok, converted = False, None
+    type_name = getattr(data_type, "__name__", str(data_type))
     if not ok:
-        type_name = getattr(data_type, "__name__", str(data_type))
         raise _error(element, element.file, f"{element.tag}: {what} '{attribute}' expects {type_name}, got {value!r}")
+    if data_type in (int, float):
+        low, high = bounds or (-math.inf, math.inf)
+        if not (math.isfinite(converted) and low <= converted <= high):
+            limits = f"{low:g}..{high:g}" if bounds else "a finite number"
+            raise _error(element, element.file, f"{element.tag}: {what} '{attribute}' must be {limits}, got {value!r}")
+
+
+def _port_bounds(info) -> tuple[float, float] | None:
+    return (info.low, info.high) if isinstance(info, NumberPort) else None
 
 
 def _check_config(element: Element, cls, attributes: dict) -> None:
     """Constructor arguments: known, of the hinted type, required ones present."""
     parameters = _config_parameters(cls)
     hints = _type_hints(cls)
+    bounds = getattr(cls, "CONFIG_BOUNDS", None) or BUILTIN_BOUNDS.get(cls.__name__, {})
     for attribute, value in attributes.items():
         if attribute not in parameters:
             known = ", ".join(sorted(parameters)) or "none"
@@ -141,7 +172,7 @@ def _check_config(element: Element, cls, attributes: dict) -> None:
             )
         if _is_key(element, attribute, value):
             raise _error(element, element.file, f"{element.tag}: attribute '{attribute}' takes a value, not a blackboard key")
-        _check_value(element, attribute, value, hints.get(attribute), "attribute")
+        _check_value(element, attribute, value, hints.get(attribute), "attribute", bounds.get(attribute))
     for pname, param in parameters.items():
         if param.default is inspect.Parameter.empty and pname not in attributes:
             raise _error(element, element.file, f"{element.tag}: missing required attribute '{pname}'")
@@ -156,7 +187,8 @@ def _check_ports_node(element: Element, cls) -> None:
             continue
         if attribute in inputs:
             if not _is_key(element, attribute, value):
-                _check_value(element, attribute, value, inputs[attribute].data_type, "input port")
+                _check_value(element, attribute, value, inputs[attribute].data_type, "input port",
+                             _port_bounds(inputs[attribute]))
         elif attribute in outputs:
             if not _is_key(element, attribute, value):
                 raise _error(

@@ -28,6 +28,7 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
 
     INPUT_PORTS: dict = {}
     OUTPUT_PORTS: dict = {}
+    CONFIG_BOUNDS = {"retries": (0, 20)}  # checked by the tree loader
 
     def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour] | None = None, retries: int = 3, recover_on: str = "", **kwargs: Any):
         super().__init__(name=name, children=children, **kwargs)
@@ -79,6 +80,7 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
 
     INPUT_PORTS: dict = {}
     OUTPUT_PORTS: dict = {}
+    CONFIG_BOUNDS = {"attempts": (1, 20)}  # checked by the tree loader
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: int = 3, give_up_on: str = "", **kwargs: Any):
         super().__init__(name=name, child=child, **kwargs)
@@ -99,11 +101,17 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
         if self.stack is not None and self.stack.cycle is not None:
             self.stack.cycle.attempts = self.failures + 1
 
+    def _withdrawn(self) -> bool:
+        """The instruction was cancelled or stopped: its attempt failed for that, and is not retried."""
+        if self.stack is None or self.stack.instructions.current is None:
+            return False
+        return self.stack.instructions.cancel_reason(self.stack.instructions.current.id) is not None
+
     def update(self) -> Status:
         if self.decorated.status != Status.FAILURE:
             return self.decorated.status
         self.failures += 1
-        if self.failures >= self.attempts or self._reason.get() in self.give_up_on:
+        if self.failures >= self.attempts or self._reason.get() in self.give_up_on or self._withdrawn():
             return Status.FAILURE
         self._record_attempt()
         return Status.RUNNING

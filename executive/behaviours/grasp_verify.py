@@ -4,6 +4,7 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
+from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour
 
 
@@ -17,9 +18,10 @@ class GraspVerify(StageBehaviour):
 
     STAGE = "grasp_verify"
     INPUT_PORTS = {
-        "settle_s": PortInformation(float, description="robot seconds to wait before checking", default_value=0.3),
-        "min_opening": PortInformation(float, description="m; a closer grip holds nothing", default_value=0.004),
-        "timeout_s": PortInformation(float, description="robot seconds to wait for the fingers to rest", default_value=2.0),
+        "settle_s": NumberPort(float, description="robot seconds to wait before checking", default_value=0.3, low=0.0, high=30.0),
+        "min_opening": NumberPort(float, description="m; a closer grip holds nothing", default_value=0.004, low=0.0, high=0.1),
+        "timeout_s": NumberPort(float, description="robot seconds to wait for the fingers to rest", default_value=2.0,
+                               low=0.1, high=60.0),
     }
     OUTPUT_PORTS: dict = {}
 

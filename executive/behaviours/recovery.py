@@ -5,6 +5,7 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
+from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour, StageError
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
 
@@ -87,7 +88,7 @@ class Retreat(_PlannedMotion):
     """Moves the tool straight up by ``distance`` metres."""
 
     STAGE = "retreat"
-    INPUT_PORTS = {"distance": PortInformation(float, description="m, straight up", default_value=0.10)}
+    INPUT_PORTS = {"distance": NumberPort(float, description="m, straight up", default_value=0.10, low=0.0, high=0.5)}
 
     def _plan(self, q_start: np.ndarray):
         return self.stack.planner.retreat(q_start, distance=self.get_input("distance"))
@@ -97,7 +98,8 @@ class GoHome(_PlannedMotion):
     """Moves the arm to its home joints (out of the camera's view); succeeds at once when already there."""
 
     STAGE = "go_home"
-    INPUT_PORTS = {"tolerance": PortInformation(float, description="rad per joint counted as home", default_value=0.02)}
+    INPUT_PORTS = {"tolerance": NumberPort(float, description="rad per joint counted as home", default_value=0.02,
+                                         low=0.001, high=0.5)}
 
     def _motion_needed(self) -> bool:
         offset = np.asarray(self.stack.robot.arm.joint_positions()) - self.stack.home

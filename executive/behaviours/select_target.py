@@ -5,6 +5,7 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
+from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour, StageError
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
@@ -56,9 +57,10 @@ class SelectTarget(StageBehaviour):
         "instruction": PortInformation(Instruction),
         "frame": PortInformation(RGBDFrame),
         "maps": PortInformation(GraspMaps),
-        "k": PortInformation(int, description="grasp candidates to keep", default_value=5),
-        "search_radius_m": PortInformation(
-            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.25
+        "k": NumberPort(int, description="grasp candidates to keep", default_value=5, low=1, high=50),
+        "search_radius_m": NumberPort(
+            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.25,
+            low=0.0, high=1.0,
         ),
     }
     OUTPUT_PORTS = {

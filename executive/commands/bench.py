@@ -13,6 +13,8 @@ import json
 import os
 import resource
 
+from executive import arguments
+
 NAME = "bench"
 HELP = "measure latency per module and peak memory (the paper's Table 8 shape)"
 SECTIONS = ("perception", "plan", "tick", "sim", "all")
@@ -39,7 +41,7 @@ PERCEPTION_ROWS = (
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("section", nargs="?", choices=SECTIONS, default="all", help="what to measure (default: all)")
     parser.add_argument("--mode", choices=("click", "category"), help="perception mode (default: both)")
-    parser.add_argument("--frames", type=int, default=50, help="camera frames for perception (default: 50)")
+    parser.add_argument("--frames", type=arguments.count, default=50, help="camera frames for perception (default: 50)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     parser.add_argument("--weights", help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", help="detector weights (default: the shipped ones)")

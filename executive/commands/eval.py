@@ -10,6 +10,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from executive import arguments
+
 NAME = "eval"
 HELP = "evaluate grasp success in simulation per category, scene type and mode, raw vs corrected"
 
@@ -30,8 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenes", type=_csv(SCENE_TYPES), default=SCENE_TYPES, help="comma-separated (default: all)")
     parser.add_argument("--modes", type=_csv(MODES), default=MODES, help="comma-separated (default: click,category)")
     parser.add_argument("--categories", help="comma-separated subset of the ten categories (default: all)")
-    parser.add_argument("--trials", type=int, default=50, help="trials per category, scene and mode (default: 50)")
-    parser.add_argument("--seed", type=int, default=0, help="evaluation seed (default: 0)")
+    parser.add_argument("--trials", type=arguments.count, default=50, help="trials per category, scene and mode (default: 50)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="evaluation seed (default: 0)")
     parser.add_argument("--tree", type=Path, help="tree of the corrected trials (default: trees/grasp_cycle.xml)")
     parser.add_argument("--raw-tree", type=Path,
                         help="tree of the raw trials (default: trees/grasp_cycle_no_correction.xml)")
@@ -40,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     which.add_argument("--only-corrected", action="store_true",
                        help="run only the corrected grasps (raw trials never run the correction stage, so an "
                             "earlier run's raw results stay valid after a change to it)")
-    parser.add_argument("--workers", type=int, default=1, help="parallel worker processes (default: 1)")
+    parser.add_argument("--workers", type=arguments.threads, default=1, help="parallel worker processes (default: 1)")
     parser.add_argument("--weights", type=Path, help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
     parser.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default: eval_out)")
@@ -52,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from executive.errors import UserError
     from executive.evaluation import (append_journal, failures, format_tables, progress_bar, read_journal,
-                                      run_trials, summarise, trial_specs, write_outputs)
+                                      rewrite_journal, run_trials, summarise, trial_specs, write_outputs)
     from hardware.sim import CATEGORIES
 
     categories = tuple(CATEGORIES)
@@ -61,8 +63,6 @@ def run(args: argparse.Namespace) -> int:
         unknown = [c for c in categories if c not in CATEGORIES]
         if unknown:
             raise UserError(f"unknown categories {', '.join(unknown)}: known categories are {', '.join(CATEGORIES)}")
-    if args.trials < 1 or args.workers < 1:
-        raise UserError("--trials and --workers must be at least 1")
     for option in ("tree", "raw_tree", "weights", "detector_weights"):
         path = getattr(args, option)
         if path is not None and not path.is_file():
@@ -71,22 +71,29 @@ def run(args: argparse.Namespace) -> int:
     specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections)
     # Every finished trial goes to the journal at once: an evaluation of hours keeps what it measured when
     # it is interrupted, and --resume runs only the rest (a trial is a pure function of its spec).
-    args.out.mkdir(parents=True, exist_ok=True)
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"--out {args.out}: cannot make the folder ({exc.strerror})") from None
     journal = args.out / "trials.jsonl"
     # Matched by TrialSpec.trial, so a larger run keeps a smaller one's trials.
     by_trial = {spec.trial: spec for spec in specs}
     kept, others = {}, []
     if args.resume:
-        for spec, result in read_journal(journal).items():
+        journalled, damaged = read_journal(journal)
+        if damaged:
+            print(f"resuming: skipped {damaged} damaged line(s) of {journal}", file=sys.stderr)
+        for spec, result in journalled.items():
             mine = by_trial.get(spec.trial)
             if mine is not None:
                 kept[mine] = replace(result, spec=mine)
             else:
                 others.append(result)
-    journal.write_text("")
     # The trials of a larger or other run stay in the journal: a smaller run resumed from it must not lose them.
-    for result in [*others, *kept.values()]:
-        append_journal(journal, result)
+    try:
+        rewrite_journal(journal, [*others, *kept.values()])
+    except OSError as exc:
+        raise UserError(f"--out {args.out}: cannot write the journal {journal} ({exc.strerror})") from None
     if kept:
         print(f"resuming: {len(kept)} of {len(specs)} trials kept from {journal}", file=sys.stderr)
 

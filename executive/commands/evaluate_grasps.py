@@ -24,6 +24,8 @@ import json
 import math
 import sys
 
+from executive import arguments
+
 NAME = "evaluate-grasps"
 HELP = "Rectangle-metric grasp accuracy on Cornell or Jacquard, raw and after geometry-based correction (Table 2)."
 
@@ -36,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weights", help="grasp network checkpoint (default: the shipped perception/weights/grasp_net.pt)")
     parser.add_argument("--split", choices=("image", "object"), default="image",
                         help="evaluate the test images of an image-wise or object-wise 90/10 split (default image)")
-    parser.add_argument("--limit", type=int, metavar="N", help="evaluate only the first N test images")
-    parser.add_argument("--margin-px", type=float, help="correction margin delta in image pixels "
+    parser.add_argument("--limit", type=arguments.count, metavar="N", help="evaluate only the first N test images")
+    parser.add_argument("--margin-px", type=arguments.number(0.0, 1000.0), help="correction margin delta in image pixels "
                                                         "(default 25 for Cornell, 5 for Jacquard, as the paper)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
 

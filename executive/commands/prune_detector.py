@@ -8,6 +8,8 @@ from pathlib import Path
 
 from executive.errors import UserError
 
+from executive import arguments
+
 NAME = "prune-detector"
 HELP = "Structurally prune a trained category detector in K steps with fine-tuning and rollback; writes a Table-4 report."
 
@@ -16,14 +18,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weights", type=Path, required=True, help="trained (unpruned) detector weights")
     parser.add_argument("--data", type=Path, required=True, help="the data set folder it was trained on")
     parser.add_argument("--out", type=Path, required=True, help="pruned weights to write (+ .json metadata and .report.md)")
-    parser.add_argument("--ratio", type=float, default=0.8, help="target fraction of channels removed (default 0.8)")
-    parser.add_argument("--steps", type=int, default=4, help="K equal pruning steps (default 4)")
-    parser.add_argument("--tolerance", type=float, default=0.02, help="largest accepted val mAP50 drop (default 0.02)")
-    parser.add_argument("--finetune-epochs", type=int, default=5, help="fine-tuning epochs per step, doubled on rollback (default 5)")
-    parser.add_argument("--finetune-limit", type=int, default=20, help="no step fine-tunes longer than this (default 20)")
-    parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--threads", type=int, default=1)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--ratio", type=arguments.number(0.0, 0.99), default=0.8, help="target fraction of channels removed (default 0.8)")
+    parser.add_argument("--steps", type=arguments.integer(1, 100), default=4, help="K equal pruning steps (default 4)")
+    parser.add_argument("--tolerance", type=arguments.number(0.0, 1.0), default=0.02, help="largest accepted val mAP50 drop (default 0.02)")
+    parser.add_argument("--finetune-epochs", type=arguments.integer(0, 10000), default=5, help="fine-tuning epochs per step, doubled on rollback (default 5)")
+    parser.add_argument("--finetune-limit", type=arguments.integer(0, 10000), default=20, help="no step fine-tunes longer than this (default 20)")
+    parser.add_argument("--lr", type=arguments.learning_rate, default=1e-3)
+    parser.add_argument("--threads", type=arguments.threads, default=1)
+    parser.add_argument("--seed", type=arguments.seed, default=0)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -15,17 +15,14 @@ import signal
 import sys
 from pathlib import Path
 
-from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED, DEFAULT_TICK_HZ
+from executive import arguments
+from executive.defaults import (DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_CLIENTS, DEFAULT_SCENE, DEFAULT_SEED,
+                                DEFAULT_TICK_HZ, MAX_TICK_HZ, MIN_TICK_HZ)
 
 NAME = "run"
 HELP = "run the grasp cycle of a tree file on the simulated (or a real) Jaco2, instructions from stdin or TCP"
-
-
-def _positive(text: str) -> float:
-    value = float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text}")
-    return value
+# The executive's perception crops and scales the camera image; below this it has too little to work with.
+MIN_CAMERA_SIDE, MAX_CAMERA_SIDE = 64, 4096
 
 
 EPILOG = """instructions (one per line on stdin or a TCP connection; JSON forms like {"op": "click", "u": 312, "v": 240}):
@@ -35,11 +32,16 @@ EPILOG = """instructions (one per line on stdin or a TCP connection; JSON forms 
   stop             halt the arm at once and withdraw the running and queued instructions
   status           what runs, what is queued, the robot clock
   subscribe        (TCP) receive every event, not only your own acks and results
-  quit             finish the running and queued cycles, then exit 0 (TCP: close this connection)
+  quit             finish the running and queued cycles, then exit 0 (TCP: close this connection once
+                   the results of its own instructions have been sent)
+  auth TOKEN       (TCP, with --token-file) the first line of every connection
 Every instruction gets one ack (accepted with an id, or rejected with a reason); every accepted
 click/grasp gets one result. Grasp instructions that arrive mid-cycle are queued in order.
 Events are JSON lines: ack, cycle, stage (id, stage, status, duration_ms), result (success, reason,
 raw and corrected grasp in pixels and base frame, timings_ms).
+
+remote control: --listen binds to loopback unless HOST names another address; any other address needs
+--token-file (the clients' first line is `auth TOKEN`). There is no TLS: tunnel the port over SSH elsewhere.
 
 example:
   printf 'grasp banana\\nquit\\n' | executive run trees/grasp_cycle.xml
@@ -59,22 +61,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", default=DEFAULT_SCENE,
                         help="single | cluttered | stacked | a scene JSON file (default: the embedded scene "
                              "hardware/sim/default_scene.json)")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"scene seed (default: {DEFAULT_SEED})")
+    parser.add_argument("--seed", type=arguments.seed, default=DEFAULT_SEED, help=f"scene seed (default: {DEFAULT_SEED})")
     parser.add_argument("--listen", metavar="HOST:PORT",
                         help="serve instructions to TCP clients (loopback unless HOST says otherwise) instead of stdin")
+    parser.add_argument("--token-file", type=Path, metavar="FILE",
+                        help="a shared secret (one line, at least 16 characters) every TCP client must send first as "
+                             "`auth TOKEN`; required to --listen on an address other than loopback")
+    parser.add_argument("--max-clients", type=arguments.integer(1, 256), default=DEFAULT_MAX_CLIENTS,
+                        help=f"TCP clients served at once; more are refused (default: {DEFAULT_MAX_CLIENTS})")
+    parser.add_argument("--idle-timeout", type=arguments.number(1.0, 86400.0), default=DEFAULT_IDLE_TIMEOUT_S,
+                        metavar="S", help="close a TCP client that sends and receives nothing for S seconds "
+                                          f"(default: {DEFAULT_IDLE_TIMEOUT_S:g})")
     parser.add_argument("--events", type=Path, metavar="FILE", help="write the event log here instead of stdout")
     parser.add_argument("--save-images", type=Path, metavar="DIR",
                         help="per cycle, save the camera image with raw (red) and corrected (blue) grasps and the mask")
-    parser.add_argument("--tick-hz", type=_positive, default=DEFAULT_TICK_HZ,
-                        help=f"tree ticks per second of robot time (default: {DEFAULT_TICK_HZ:g})")
+    parser.add_argument("--tick-hz", type=arguments.number(MIN_TICK_HZ, MAX_TICK_HZ), default=DEFAULT_TICK_HZ,
+                        help=f"tree ticks per second of robot time, {MIN_TICK_HZ:g}..{MAX_TICK_HZ:g} "
+                             f"(default: {DEFAULT_TICK_HZ:g})")
     parser.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     parser.add_argument("--gui", action="store_true", help="show the pybullet GUI (implies nothing about pacing)")
     parser.add_argument("--weights", type=Path, metavar="FILE",
                         help="grasp network weights (default: the shipped perception/weights/grasp_net.pt)")
     parser.add_argument("--detector-weights", type=Path, metavar="FILE",
                         help="detector weights (default: the shipped perception/weights/detector.pt)")
-    parser.add_argument("--camera-size", type=int, nargs=2, metavar=("W", "H"), default=(640, 480),
-                        help="camera image size in pixels (default: 640 480)")
+    parser.add_argument("--camera-size", type=arguments.integer(MIN_CAMERA_SIDE, MAX_CAMERA_SIDE), nargs=2,
+                        metavar=("W", "H"), default=(640, 480),
+                        help=f"camera image size in pixels, each {MIN_CAMERA_SIDE}..{MAX_CAMERA_SIDE} (default: 640 480)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -85,17 +97,77 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--backend kinova needs --rosbridge ws://HOST:PORT (rosbridge on the robot's ROS machine)")
     if kinova and args.calibration is None:
         raise UserError("--backend kinova needs --calibration FILE (the hand-eye calibration, see docs/kinova.md)")
-    from executive.channels import TcpServer, parse_listen, start_stdin_reader
+    from executive.channels import TcpServer, is_loopback, parse_listen, read_token_file, start_stdin_reader
     from executive.events import TextSink
     from executive.runner import Runner
-    from executive.stack import KinovaOptions, SimOptions, build_kinova_stack, build_sim_stack
     from executive.tree_loading import TREE_FILE, load_tree
+
+    # Everything the user gave is checked before anything is built or moves.
+    tree = load_tree(args.tree or TREE_FILE)
+    listen = parse_listen(args.listen) if args.listen else None
+    token = read_token_file(args.token_file) if args.token_file else None
+    if args.token_file and listen is None:
+        raise UserError("--token-file guards TCP clients: use it with --listen HOST:PORT")
+    if listen is not None and token is None and not is_loopback(listen[0]):
+        raise UserError(f"--listen {args.listen} lets other machines drive the arm: give a shared secret with "
+                        "--token-file FILE (clients then send `auth TOKEN` first), or listen on 127.0.0.1 and tunnel "
+                        "(ssh -L PORT:127.0.0.1:PORT)")
+    for option in ("weights", "detector_weights", "calibration"):
+        path = getattr(args, option)
+        if path is not None and not path.is_file():
+            raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
+    if args.save_images is not None:
+        try:
+            args.save_images.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"--save-images {args.save_images}: cannot make the folder ({exc.strerror})") from None
+    try:
+        log = TextSink.to_file(args.events) if args.events else None
+    except OSError as exc:
+        raise UserError(f"--events {args.events}: cannot write the event log there ({exc.strerror})") from None
+    try:
+        stack = _build_stack(args, kinova)
+    except BaseException:
+        if log is not None:
+            log.close()
+        raise
+    if stack.detector is None:
+        print(f"executive run: warning: {stack.detector_error}; category instructions will be rejected", file=sys.stderr)
+    stdout = TextSink(sys.stdout)
+    if log is None:
+        log = stdout
+    else:  # the stdin user still sees its own acks and results
+        stack.events.replies["stdin"] = stdout
+    stack.events.log_sinks.append(log)
+    # A real arm's clock is the wall clock: ticks must not wait for perception jobs.
+    runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not (args.realtime or kinova))
+    previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    server = None
+    try:
+        runner.setup()
+        if listen is not None:
+            server = TcpServer(runner, *listen, token=token, max_clients=args.max_clients,
+                               idle_timeout_s=args.idle_timeout).start()
+            guard = "clients must send `auth TOKEN` first" if token else "loopback only"
+            print(f"executive run: listening on {server.address[0]}:{server.address[1]} ({guard}; no TLS)", file=sys.stderr)
+        else:
+            start_stdin_reader(runner)
+        return runner.run()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if server is not None:
+            server.close()
+        stack.close()
+        log.close()
+
+
+def _build_stack(args: argparse.Namespace, kinova: bool):
+    from executive.errors import UserError
+    from executive.stack import KinovaOptions, SimOptions, build_kinova_stack, build_sim_stack
     from perception.errors import PerceptionError
 
-    tree = load_tree(args.tree or TREE_FILE)  # validated before anything is built or moves
-    listen = parse_listen(args.listen) if args.listen else None
-    if args.weights is not None and not args.weights.is_file():
-        raise UserError(f"--weights {args.weights}: no such file")
     try:
         if kinova:
             stack = build_kinova_stack(KinovaOptions(
@@ -110,30 +182,4 @@ def run(args: argparse.Namespace) -> int:
             ))
     except PerceptionError as exc:
         raise UserError(str(exc)) from None
-    if stack.detector is None:
-        print(f"executive run: warning: {stack.detector_error}; category instructions will be rejected", file=sys.stderr)
-    stdout = TextSink(sys.stdout)
-    log = TextSink.to_file(args.events) if args.events else stdout
-    stack.events.log_sinks.append(log)
-    if args.events:  # the stdin user still sees its own acks and results
-        stack.events.replies["stdin"] = stdout
-    # A real arm's clock is the wall clock: ticks must not wait for perception jobs.
-    runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not (args.realtime or kinova))
-    previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    server = None
-    try:
-        runner.setup()
-        if listen is not None:
-            server = TcpServer(runner, *listen).start()
-            print(f"executive run: listening on {server.address[0]}:{server.address[1]}", file=sys.stderr)
-        else:
-            start_stdin_reader(runner)
-        return runner.run()
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if server is not None:
-            server.close()
-        stack.close()
-        log.close()
+    return stack

@@ -3,17 +3,19 @@ from __future__ import annotations
 
 import argparse
 
+from executive import arguments
+
 NAME = "scene"
 HELP = "Build a simulated scene (single / cluttered / stacked or a JSON scene file) and write rgb, depth, camera and object files."
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene", default="single", help="scene name (single, cluttered, stacked) or a .json scene file")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the scene and the depth noise (default 0)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the scene and the depth noise (default 0)")
     parser.add_argument("--out", required=True, help="output folder (created if missing)")
     parser.add_argument("--no-noise", action="store_true", help="write noise-free depth")
-    parser.add_argument("--width", type=int, default=640, help="image width in pixels (default 640)")
-    parser.add_argument("--height", type=int, default=480, help="image height in pixels (default 480)")
+    parser.add_argument("--width", type=arguments.image_side, default=640, help="image width in pixels (default 640)")
+    parser.add_argument("--height", type=arguments.image_side, default=480, help="image height in pixels (default 480)")
     parser.add_argument("--gui", action="store_true", help="show the pybullet GUI while building")
 
 

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from executive.errors import UserError
 
+from executive import arguments
+
 NAME = "train-detector"
 HELP = "Render the category detector's training set from the simulation (--generate N) and/or train the detector on it."
 
@@ -30,18 +32,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, nargs="+", required=True,
                         help="data set folder (written by --generate; keep it outside git); to train, several folders are combined")
     parser.add_argument("--out", type=Path, help="weights file to write (+ .json metadata, .ckpt checkpoint, .log.jsonl per-epoch log)")
-    parser.add_argument("--generate", type=int, metavar="N", help="first render N images of --scenes into --data")
+    parser.add_argument("--generate", type=arguments.count, metavar="N", help="first render N images of --scenes into --data")
     parser.add_argument("--scenes", nargs="+", choices=("single", "cluttered", "stacked"), default=("cluttered", "stacked"),
                         help="with --generate: scene types, taken in turn (default cluttered stacked)")
     parser.add_argument("--per-category", action="store_true",
                         help="with --generate: image i holds category i mod 10 (in a stacked scene, on a support), as the evaluation's scenes do")
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the rendered data set and of training (default 0)")
-    parser.add_argument("--epochs", type=int, default=40)
-    parser.add_argument("--batch-size", type=int, default=16)
-    parser.add_argument("--lr", type=float, default=2e-3)
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: on a loaded shared CPU a second thread mostly waits)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the rendered data set and of training (default 0)")
+    parser.add_argument("--epochs", type=arguments.count, default=40)
+    parser.add_argument("--batch-size", type=arguments.integer(1, 4096), default=16)
+    parser.add_argument("--lr", type=arguments.learning_rate, default=2e-3)
+    parser.add_argument("--threads", type=arguments.threads, default=1, help="torch CPU threads (default 1: on a loaded shared CPU a second thread mostly waits)")
     parser.add_argument("--input-size", type=_size, default=(256, 192), help="network input WIDTHxHEIGHT (default 256x192)")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint next to --out")
 

@@ -18,6 +18,8 @@ from pathlib import Path
 
 from executive.errors import UserError
 
+from executive import arguments
+
 NAME = "train-grasp-net"
 HELP = ("Render labelled grasp data from the simulated workcell (--generate N, --trials N) and/or train the "
         "grasp network on it (--out FILE).")
@@ -39,19 +41,19 @@ def _shard(text: str) -> tuple[int, int]:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="data folder (train/, val/, test/, manifest.json); keep it outside git")
     parser.add_argument("--out", type=Path, help="weights file to train (metadata goes beside it as .json)")
-    parser.add_argument("--epochs", type=int, default=12, help="training epochs (default 12)")
+    parser.add_argument("--epochs", type=arguments.count, default=12, help="training epochs (default 12)")
     parser.add_argument("--resume", action="store_true", help="continue the training checkpoint in --run-dir")
-    parser.add_argument("--generate", type=int, metavar="N",
+    parser.add_argument("--generate", type=arguments.count, metavar="N",
                         help="first render N labelled images into --data (75%% train, 10%% val, 15%% held-out-object test)")
     parser.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
                         help="with --generate: render only shard I of N (run N processes, then once without --shard)")
-    parser.add_argument("--trials", type=int, default=0, metavar="N",
+    parser.add_argument("--trials", type=arguments.integer(0, 10**6), default=0, metavar="N",
                         help="check N sampled labels by simulated pick trials (recorded in the manifest)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the data and of training (default 0)")
-    parser.add_argument("--channel-size", type=int, default=8, help="GR-ConvNet channel size (default 8)")
-    parser.add_argument("--batch-size", type=int, default=4)
-    parser.add_argument("--lr", type=float, default=1e-3)
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1: fastest on a shared 2-core machine)")
+    parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the data and of training (default 0)")
+    parser.add_argument("--channel-size", type=arguments.integer(1, 256), default=8, help="GR-ConvNet channel size (default 8)")
+    parser.add_argument("--batch-size", type=arguments.integer(1, 4096), default=4)
+    parser.add_argument("--lr", type=arguments.learning_rate, default=1e-3)
+    parser.add_argument("--threads", type=arguments.threads, default=1, help="torch CPU threads (default 1: fastest on a shared 2-core machine)")
     parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
     parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
                         help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")

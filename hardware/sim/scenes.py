@@ -16,11 +16,13 @@ the object is put down on the table), an optional ``orientation`` quaternion
     {"objects": [{"category": "box", "position": [0.0, -0.45], "yaw": 0.3},
                  {"urdf": "pybullet_data:random_urdfs/007/007.urdf", "position": [0.08, -0.40], "scale": 0.8}]}
 
-Relative file paths are relative to the scene file; ``pybullet_data:`` names a
+Beside ``objects`` a scene file may hold ``seed`` (of its depth noise), ``name`` and ``description``; any other
+key is refused, as a misspelt one would otherwise be silently ignored. Relative file paths are relative to the scene file; ``pybullet_data:`` names a
 file inside the pybullet package.
 """
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import xml.etree.ElementTree as ElementTree
@@ -61,6 +63,10 @@ REST_LINEAR = 0.005  # m/s
 REST_ANGULAR = 0.05  # rad/s
 MAX_PENETRATION = 0.004  # m; deeper contacts between objects count as overlapping
 OBJECT_KEYS = {"category", "urdf", "mesh", "position", "orientation", "yaw", "scale"}
+SCENE_KEYS = {"name", "seed", "objects", "description"}  # description: a note for people, not read
+MAX_SCENE_OBJECTS = 64  # more than a table holds
+MAX_SCENE_FILE_BYTES = 1 << 20
+MAX_SEED = 2**32 - 1
 
 
 @dataclass(frozen=True)
@@ -340,10 +346,17 @@ def _check_urdf(urdf: Path, where: str) -> None:
             raise SceneError(f"{where}: URDF '{urdf}' refers to mesh '{filename}', which does not exist")
 
 
+def _short(value, limit: int = 60) -> str:
+    """``repr(value)`` cut short, so that an error about a value stays one readable line."""
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _number_list(value, lengths: tuple[int, ...], what: str, where: str) -> list[float]:
     if not isinstance(value, list) or len(value) not in lengths or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
-        raise SceneError(f"{where}: '{what}' must be a list of {' or '.join(map(str, lengths))} finite numbers, got {value!r}")
+        raise SceneError(f"{where}: '{what}' must be a list of {' or '.join(map(str, lengths))} finite numbers, "
+                         f"got {_short(value)}")
     return [float(v) for v in value]
 
 
@@ -352,15 +365,16 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
         raise SceneError(f"{where}: each object must be a JSON object with 'category' or 'urdf'/'mesh' and 'position'")
     unknown = set(item) - OBJECT_KEYS
     if unknown:
-        raise SceneError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}: allowed are {', '.join(sorted(OBJECT_KEYS))}")
+        raise SceneError(f"{where}: unknown key(s) {', '.join(sorted(unknown))[:60]}: allowed are "
+                         f"{', '.join(sorted(OBJECT_KEYS))}")
     urdf, mesh = item.get("urdf"), item.get("mesh")
     if urdf is not None and mesh is not None:
         raise SceneError(f"{where}: give either 'urdf' or 'mesh', not both")
     category = item.get("category", SHAPE if (urdf or mesh) else None)
     if category is None:
         raise SceneError(f"{where}: missing 'category' (one of {', '.join(CATEGORIES)}) or a 'urdf' / 'mesh' file")
-    if category not in CATEGORIES + (SHAPE,):
-        raise SceneError(f"{where}: unknown category '{category}': use one of {', '.join(CATEGORIES)} or '{SHAPE}' with a urdf/mesh")
+    if not isinstance(category, str) or category not in CATEGORIES + (SHAPE,):
+        raise SceneError(f"{where}: unknown category {_short(category)}: use one of {', '.join(CATEGORIES)} or '{SHAPE}' with a urdf/mesh")
     if category == SHAPE and not (urdf or mesh):
         raise SceneError(f"{where}: category '{SHAPE}' needs a 'urdf' or 'mesh' file")
     for key, ref in (("urdf", urdf), ("mesh", mesh)):
@@ -386,11 +400,11 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
     else:
         yaw = item.get("yaw", 0.0)
         if not isinstance(yaw, (int, float)) or isinstance(yaw, bool) or not math.isfinite(yaw):
-            raise SceneError(f"{where}: 'yaw' must be a number (rad), got {yaw!r}")
+            raise SceneError(f"{where}: 'yaw' must be a number (rad), got {_short(yaw)}")
         orientation = _yaw_quaternion(float(yaw))
     scale = item.get("scale", 1.0)
     if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0.05 <= scale <= 5.0:
-        raise SceneError(f"{where}: 'scale' must be a number between 0.05 and 5, got {scale!r}")
+        raise SceneError(f"{where}: 'scale' must be a number between 0.05 and 5, got {_short(scale)}")
     table = load_description().config["workcell"]
     half = np.array(table["table_size"]) / 2.0
     if np.any(np.abs(np.array(position[:2]) - np.array(table["table_centre"])) > half):
@@ -403,24 +417,44 @@ def scene_from_json(data, source: str, base_dir: Path) -> SceneSpec:
     """Validate parsed scene-file content; every problem is a one-line SceneError naming ``source``."""
     if not isinstance(data, dict) or not isinstance(data.get("objects"), list) or not data["objects"]:
         raise SceneError(f"{source}: a scene file is a JSON object with a non-empty 'objects' list")
+    unknown = sorted(set(data) - SCENE_KEYS)
+    if unknown:
+        close = difflib.get_close_matches(unknown[0], SCENE_KEYS, n=1)
+        hint = f" (did you mean '{close[0]}'?)" if close else ""
+        raise SceneError(f"{source}: unknown key {_short(unknown[0])}{hint}: a scene file has {', '.join(sorted(SCENE_KEYS))}")
+    if len(data["objects"]) > MAX_SCENE_OBJECTS:
+        raise SceneError(f"{source}: {len(data['objects'])} objects; a scene holds at most {MAX_SCENE_OBJECTS}")
     objects = tuple(_object_from_json(item, f"{source}: object {i}", base_dir) for i, item in enumerate(data["objects"]))
     seed = data.get("seed", 0)
-    if not isinstance(seed, int) or isinstance(seed, bool):
-        raise SceneError(f"{source}: 'seed' must be an integer")
-    return SceneSpec(str(data.get("name", Path(source).stem)), seed, objects, base_dir)
+    if not isinstance(seed, int) or isinstance(seed, bool) or not 0 <= seed <= MAX_SEED:
+        raise SceneError(f"{source}: 'seed' must be an integer 0..{MAX_SEED}, got {_short(seed)}")
+    name = data.get("name", Path(source).stem)
+    if not isinstance(name, str):
+        raise SceneError(f"{source}: 'name' must be a string, got {_short(name)}")
+    return SceneSpec(name, seed, objects, base_dir)
 
 
 def load_scene_file(path: str | Path) -> SceneSpec:
     """Read a JSON scene file (see the module docstring for its format)."""
     path = Path(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise SceneError(f"{path}: cannot read scene file ({exc.strerror})") from exc
+    if len(raw) > MAX_SCENE_FILE_BYTES:
+        raise SceneError(f"{path}: {len(raw)} bytes is not a scene file (at most {MAX_SCENE_FILE_BYTES})")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{path}: not UTF-8 text (byte {exc.start}); save the scene file as UTF-8") from None
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise SceneError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from exc
+        raise SceneError(f"{path}: not valid JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})") from None
+    except RecursionError:
+        raise SceneError(f"{path}: JSON nested too deeply to be a scene file") from None
+    except ValueError as exc:  # e.g. an integer literal of thousands of digits
+        raise SceneError(f"{path}: not a usable JSON scene ({_short(str(exc), 80)})") from None
     return scene_from_json(data, str(path), path.resolve().parent)
 
 

@@ -144,12 +144,14 @@ def test_tcp_clients_get_their_own_replies_and_subscribers_every_event(make_harn
     assert not loop.is_alive()
 
 
-def test_read_lines_cuts_an_over_long_line_and_keeps_the_rest():
-    from executive.channels import read_lines
+def test_line_reader_cuts_an_over_long_line_and_keeps_the_rest():
+    from executive.channels import LineReader
     from executive.instructions import MAX_LINE_LENGTH
 
+    reader = LineReader()
     data = [b"click 1 ", b"2\r\nstat", b"us\n", b"x" * (MAX_LINE_LENGTH + 50), b"y" * 3000, b"\nquit"]
-    lines = list(read_lines(iter(data + [b""]).__next__))
+    lines = [line for chunk in data for line in reader.feed(chunk)]
     assert lines[:2] == [b"click 1 2", b"status"]
     assert len(lines[2]) == MAX_LINE_LENGTH + 1
-    assert lines[3:] == [b"quit"]
+    assert lines[3:] == []
+    assert reader.leftover() == b"quit"  # no newline yet: not a line until the channel says so

@@ -375,6 +375,7 @@ def test_stop_halts_the_arm_and_withdraws_queued_instructions(make_harness):
     h.runner.step()
     results = {r["id"]: r["reason"] for r in h.of("result")}
     assert results == {1: "stopped", 2: "stopped"}
+    assert h.of("result", id=1)[0]["attempts"] == 1  # the stopped attempt is not counted as a retry
     assert h.stack.instructions.idle
 
 

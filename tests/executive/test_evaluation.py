@@ -106,16 +106,20 @@ def _finished(spec, success: bool):
                        success, {"op": "click"}, attempts=1, corrections=["corrected"] if spec.correction else [])
 
 
-def test_the_journal_gives_back_every_whole_line_and_ignores_one_cut_off(tmp_path):
+def test_the_journal_gives_back_every_whole_line_and_counts_the_damaged_ones(tmp_path):
     from executive.evaluation import append_journal, read_journal
 
     specs = trial_specs(("single",), ("click",), ("box",), trials=2, seed=0)
     journal = tmp_path / "trials.jsonl"
     for spec in specs[:3]:
         append_journal(journal, _finished(spec, spec.index != 1))
+        if spec.index == 0:
+            with open(journal, "ab") as f:
+                f.write(b'{"spec": \xff\xfe}\n[1, 2]\n')  # a byte that is not UTF-8; a line that is no trial
     with open(journal, "a") as f:
         f.write('{"spec": {"index": 3, "scene"')  # the run was killed while writing
-    done = read_journal(journal)
+    done, damaged = read_journal(journal)
+    assert damaged == 3
     assert list(done) == specs[:3]
     assert [r.success for r in done.values()] == [True, False, True]
     assert done[specs[0]].corrections == ["corrected"]
@@ -139,6 +143,35 @@ def test_resume_keeps_the_journals_trials_and_runs_only_the_others(tmp_path):
     assert [t["spec"]["category"] for t in data["trials"]] == ["box", "box"]
     journal = [json.loads(line) for line in (tmp_path / "trials.jsonl").read_text().splitlines()]
     assert sorted(t["spec"]["category"] for t in journal) == ["box", "box", "lemon"]
+
+
+def test_resume_rewrites_the_journal_in_one_step(tmp_path, monkeypatch):
+    """A kill while --resume writes the kept trials back leaves the old journal whole, not an emptied one."""
+    import executive.evaluation as evaluation
+    from executive.cli import main
+
+    specs = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0)
+    journal = tmp_path / "trials.jsonl"
+    for spec in specs:
+        evaluation.append_journal(journal, _finished(spec, spec.correction))
+    before = journal.read_bytes()
+    real_dumps = evaluation.json.dumps
+    written = []
+
+    def killed_midway(obj, *args, **kwargs):
+        if written:
+            raise KeyboardInterrupt  # the second trial is never written back
+        written.append(obj)
+        return real_dumps(obj, *args, **kwargs)
+
+    monkeypatch.setattr(evaluation.json, "dumps", killed_midway)
+    argv = ["eval", "--scenes", "single", "--modes", "click", "--categories", "box", "--trials", "1",
+            "--out", str(tmp_path), "--resume"]
+    assert main(argv) == 130
+    monkeypatch.undo()
+    assert journal.read_bytes() == before
+    done, damaged = evaluation.read_journal(journal)
+    assert list(done) == specs and damaged == 0
 
 
 def test_resume_keeps_the_trials_of_a_run_of_other_size_by_their_seeds(tmp_path):
