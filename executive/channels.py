@@ -34,11 +34,10 @@ import socket
 import sys
 import threading
 import time
-import traceback
 from pathlib import Path
 
 from executive.defaults import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_CLIENTS
-from executive.errors import UserError
+from executive.errors import UserError, bug_line
 from executive.events import encode
 from executive.instructions import MAX_LINE_LENGTH
 from executive.runner import Runner
@@ -272,8 +271,8 @@ class TcpServer:
                 self._read(connection)
             if mask & selectors.EVENT_WRITE and connection.open:
                 self._write(connection)
-        except Exception:  # a bug must cost this connection, not every client's
-            traceback.print_exc()
+        except Exception as exc:  # a bug must cost this connection, not every client's
+            print(f"executive run: internal error serving {connection.name}: {bug_line(exc)}", file=sys.stderr)
             self._drop(connection)
 
     def _drain_wake(self) -> None:

@@ -25,12 +25,13 @@ from __future__ import annotations
 
 import math
 import queue
-import traceback
+import sys
 from typing import Callable
 
 import py_trees
 
 from executive.defaults import DEFAULT_TICK_HZ, MAX_TICK_HZ, MIN_TICK_HZ
+from executive.errors import bug_line
 from executive.instructions import GRASP_OPS, InstructionError, parse_line
 from executive.stack import Stack
 
@@ -218,8 +219,8 @@ class Runner:
         try:
             self._handle_line(line, client)
         except Exception as exc:  # a bug costs this line its instruction, never the executive or other clients
-            traceback.print_exc()
-            self._reject(client, "internal_error", f"{type(exc).__name__}: {exc}"[:200], line)
+            print(f"executive: internal error handling a line from {client}: {bug_line(exc)}", file=sys.stderr)
+            self._reject(client, "internal_error", bug_line(exc), line)
 
     def _handle_line(self, line: str | bytes, client: str) -> None:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line

@@ -93,6 +93,8 @@ def read_elements(path: Path) -> Element:
         raise UserError(
             f"{path}:{exc.lineno}: XML syntax error at column {exc.offset + 1}: {xml.parsers.expat.ErrorString(exc.code)}"
         ) from None
+    except LookupError as exc:  # <?xml encoding="..."?> names an encoding Python does not know
+        raise UserError(f"{path}:1: {exc}; write tree files in UTF-8") from None
     return roots[0]
 
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import sys
 import time
-import traceback
 from concurrent.futures import Future
 from typing import Any, Callable
 
@@ -22,6 +21,7 @@ import py_trees
 from py_trees.common import Access, Status
 from py_trees.ports import BehaviourWithPorts
 
+from executive.errors import bug_line
 from hardware.errors import HardwareError
 from motion.errors import PlanningError
 from perception.errors import PerceptionError
@@ -103,8 +103,8 @@ class StageBehaviour(BehaviourWithPorts):
         """The job's return value; what it raised comes back as StageError.
 
         A library error keeps its reason code; anything else (a bug) becomes
-        ``internal_error`` with its traceback on stderr, so the cycle fails and
-        reports instead of the executive dying with the arm in motion.
+        ``internal_error``, reported in one line on stderr and in the result, so
+        the cycle fails and reports instead of the executive dying with the arm in motion.
         """
         future, self._future = self._future, None
         try:
@@ -112,8 +112,9 @@ class StageBehaviour(BehaviourWithPorts):
         except (PerceptionError, PlanningError, HardwareError) as exc:
             raise StageError(exc.reason, str(exc)) from exc
         except Exception as exc:
-            traceback.print_exception(exc, file=sys.stderr)
-            raise StageError("internal_error", f"{self.label}: {type(exc).__name__}: {exc}") from exc
+            line = f"{self.label}: {bug_line(exc)}"
+            print(f"executive: internal error in {line}", file=sys.stderr)
+            raise StageError("internal_error", line) from exc
 
     def drop_work(self) -> None:
         """Forget a job on pre-emption (a running job cannot be interrupted; its result is discarded)."""

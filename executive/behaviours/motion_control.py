@@ -35,7 +35,7 @@ class TrajectoryRun:
             self.active = False
             return Status.SUCCESS, ""
         if state.state in (MotionState.FAULT, MotionState.STOPPED, MotionState.IDLE):
-            self.active = False
+            self.halt()  # after a fault too: whatever the adapter believes, the arm is told to hold still
             # adapters report "code: detail"; the tree's recover_on / give_up_on lists match the code
             return Status.FAILURE, state.reason.split(":", 1)[0].strip() or f"motion_{state.state.value}"
         if self.robot.now() > self._deadline:

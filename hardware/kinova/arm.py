@@ -250,7 +250,15 @@ class KinovaArm:
         self._cancel_quietly(orphan)
 
     def release(self) -> None:
-        """On shutdown: cancel a trajectory still running (best effort)."""
+        """On shutdown: cancel every goal the driver may still be running (best effort, never raises).
+
+        Whatever state the adapter thinks it is in (a fault or a stop may have raced with the driver), a goal
+        not known to be done is cancelled: once the connection closes, nothing else would stop it.
+        """
         with self._lock:
+            self._goal_message = None
             if self._state == MotionState.MOVING:
-                self._cancel_quietly(self._goal)
+                self._state, self._reason = MotionState.STOPPED, "stopped"
+            goals, self._orphan = (self._goal, self._orphan), None
+        for goal in goals:
+            self._cancel_quietly(goal)

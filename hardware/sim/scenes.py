@@ -330,19 +330,27 @@ def build_scene_spec(name: str, seed: int, category: str | None = None) -> Scene
     raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in {MAX_ATTEMPTS} attempts: try another seed")
 
 
+def _is_file(path: Path) -> bool:
+    """Path.is_file, but False (not an exception) for a name the system refuses (too long, a NUL byte)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def _check_urdf(urdf: Path, where: str) -> None:
     """Catch a broken object URDF here with a clear line (pybullet itself only says 'Cannot load URDF file')."""
     try:
         root = ElementTree.parse(urdf).getroot()
-    except (ElementTree.ParseError, OSError) as exc:
-        raise SceneError(f"{where}: URDF '{urdf}' is not readable XML ({exc})") from exc
+    except (ElementTree.ParseError, OSError, RecursionError) as exc:
+        raise SceneError(f"{where}: URDF '{urdf}' is not readable XML ({_short(str(exc), 80)})") from None
     if root.tag != "robot" or root.find("link") is None:
         raise SceneError(f"{where}: URDF '{urdf}' has no <robot> with a <link>")
     for mesh in root.iter("mesh"):
         filename = mesh.get("filename", "")
         if filename.startswith("package://"):
             continue  # resolved by pybullet's search path, not checkable here
-        if not (urdf.parent / filename).is_file():
+        if not _is_file(urdf.parent / filename):
             raise SceneError(f"{where}: URDF '{urdf}' refers to mesh '{filename}', which does not exist")
 
 
@@ -382,8 +390,8 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
             if not isinstance(ref, str) or not ref:
                 raise SceneError(f"{where}: '{key}' must be a file path")
             path = resolve_data_path(ref, base_dir)
-            if not path.is_file():
-                raise SceneError(f"{where}: {key} file '{ref}' not found (relative paths are relative to the scene file)")
+            if not _is_file(path):
+                raise SceneError(f"{where}: {key} file {_short(ref)} not found (relative paths are relative to the scene file)")
             if key == "urdf":
                 _check_urdf(path, where)
     if "position" not in item:

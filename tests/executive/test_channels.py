@@ -64,7 +64,9 @@ def test_end_of_input_finishes_the_cycle_and_sigterm_stops_at_once(reference_wei
     assert eof.returncode == 0, eof.stderr
     assert [json.loads(line)["event"] for line in eof.stdout.splitlines()].count("result") == 1
 
-    process = subprocess.Popen(run_args(), stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # At the slowest tick rate allowed (one tick a second of robot time) a signal is still acted on at once.
+    process = subprocess.Popen(run_args("--tick-hz", "1"), stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
     try:
         process.stdin.write(f"{click}\n")
         process.stdin.flush()
@@ -74,7 +76,7 @@ def test_end_of_input_finishes_the_cycle_and_sigterm_stops_at_once(reference_wei
                 break
         process.send_signal(signal.SIGTERM)
         rest = [json.loads(line) for line in process.stdout]
-        assert process.wait(timeout=30) == 128 + signal.SIGTERM
+        assert process.wait(timeout=5) == 128 + signal.SIGTERM  # not a speed figure: a hang would take forever
     finally:
         if process.poll() is None:
             process.kill()

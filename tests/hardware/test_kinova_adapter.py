@@ -227,3 +227,16 @@ def test_connection_dropped_mid_trajectory_faults_and_is_never_resent(server, ro
     arm.execute(line(arm, 0, -0.1, duration=1.0))
     assert finish(arm).state == MotionState.SUCCEEDED
     assert len(server.trajectory_goals) == goals_before + 2 and server.trajectory_goals.count(goal_id) == 1
+
+
+def test_shutdown_mid_trajectory_cancels_the_goal_on_the_driver(server, calibration):
+    """The driver's action keeps running when its client goes away: the adapter must cancel before it closes."""
+    robot = connect(server.url, calibration, timeout=5.0)
+    arm = robot.arm
+    try:
+        arm.execute(line(arm, 0, 0.5, duration=4.0))
+        wait_for(lambda: arm.status().elapsed > 0.2, 3.0, "the trajectory was accepted")
+        goal_id = server.trajectory_goals[-1]
+    finally:
+        robot.shutdown()
+    wait_for(lambda: goal_id in server.cancels, 3.0, "the goal was cancelled at shutdown")

@@ -1,0 +1,98 @@
+"""Bad input from the command line and from files: one line on stderr and exit 2, before anything is built or moves.
+
+Each case is one of the reproductions of the reliability issue (or its neighbour); the instruction-line
+reproductions are at the end, through a real `executive run` on stdin.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+
+import pytest
+
+from executive.cli import main
+from tests.executive.test_channels import click_for, run_args
+
+TREE = """<root BTCPP_format="4"><BehaviorTree ID="A">{body}</BehaviorTree></root>"""
+
+
+def exit_and_stderr(argv, capsys) -> tuple[int, list[str]]:
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse refuses a value by exiting
+        code = exc.code
+    return code, capsys.readouterr().err.splitlines()
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["run", "--tick-hz", "nan"], "--tick-hz: must be a finite number in [1, 1000], got nan"),
+    (["run", "--tick-hz", "inf"], "got inf"),
+    (["run", "--tick-hz", "1e-9"], "got 1e-9"),
+    (["run", "--camera-size", "0", "0"], "--camera-size: must be 64..4096, got 0"),
+    (["run", "--seed", "-1"], "--seed: must be 0..4294967295, got -1"),
+    (["run", "--listen", "0.0.0.0:0"], "give a shared secret with --token-file FILE"),
+    (["run", "--token-file", "/nonexistent/token", "--listen", "127.0.0.1:0"], "cannot read it"),
+    (["run", "--idle-timeout", "0", "--listen", "127.0.0.1:0"], "--idle-timeout: must be a finite number"),
+    (["eval", "--trials", "0"], "--trials: must be 1..1000000000, got 0"),
+    (["eval", "--seed", "99999999999"], "--seed: must be 0..4294967295"),
+    (["scene", "--seed", "-3", "--out", "x"], "--seed: must be 0..4294967295, got -3"),
+    (["train-grasp-net", "--data", "x", "--lr", "nan"], "--lr: must be a finite number in (0, 10]"),
+])
+def test_bad_command_line_values_get_one_line_and_exit_2(argv, says, capsys):
+    code, err = exit_and_stderr(argv, capsys)
+    assert code == 2 and len(err) == 1 and says in err[0], err
+
+
+def test_an_events_path_that_is_a_folder_is_refused_before_the_stack_is_built(tmp_path, capsys):
+    code, err = exit_and_stderr(["run", "--events", str(tmp_path)], capsys)
+    assert code == 2 and err == [f"executive run: error: --events {tmp_path}: cannot write the event log there (Is a directory)"]
+
+
+@pytest.mark.parametrize("body, says", [
+    ('<Sequence>&x;<OpenGripper/></Sequence>', ":1: a DOCTYPE is not allowed in a tree file"),
+    ("<Sequence>" * 1500 + "<OpenGripper/>" + "</Sequence>" * 1500, ":1: elements nested deeper than 64 levels"),
+    ('<GraspVerify settle_s="nan"/>', "GraspVerify: input port 'settle_s' must be 0..30, got 'nan'"),
+    ('<BoundedRetry attempts="1000000000"><OpenGripper/></BoundedRetry>',
+     "BoundedRetry: attribute 'attempts' must be 1..20, got '1000000000'"),
+    ('<Timeout duration="inf"><OpenGripper/></Timeout>', "Timeout: attribute 'duration' must be 0..86400, got 'inf'"),
+])
+def test_bad_tree_files_get_file_line_and_exit_2(tmp_path, body, says, capsys):
+    path = tmp_path / "tree.xml"
+    doctype = '<!DOCTYPE root [<!ENTITY x SYSTEM "file:///etc/passwd">]>' if "&x;" in body else ""
+    path.write_text(doctype + TREE.format(body=body))
+    code, err = exit_and_stderr(["show", str(path)], capsys)
+    assert code == 2 and len(err) == 1 and err[0].startswith(f"executive show: error: {path}:") and says in err[0], err
+
+
+@pytest.mark.parametrize("data, says", [
+    (b'{"objects": ' + b"[" * 100_000 + b"]" * 100_000 + b"}", "JSON nested too deeply to be a scene file"),
+    (b'{"objects": [{"category": "box", "position": [0.0, -0.45]}], "\xff": 1}', "not UTF-8 text (byte 62)"),
+    (b'{"objects": [{"category": "box", "position": [0.0, -0.45]}], "seeed": 1}', "unknown key 'seeed' (did you mean 'seed'?)"),
+])
+def test_bad_scene_files_get_one_line_and_exit_2(tmp_path, data, says, capsys):
+    path = tmp_path / "scene.json"
+    path.write_bytes(data)
+    code, err = exit_and_stderr(["scene", "--scene", str(path), "--out", str(tmp_path / "out")], capsys)
+    assert code == 2 and len(err) == 1 and str(path) in err[0] and says in err[0], err
+
+
+def test_lines_that_used_to_end_the_executive_each_get_one_ack_and_the_grasp_its_result(reference_weights):
+    """The issue's stdin reproductions, in one run: a 1 020-byte nested line, an id of 400 digits, lines after quit."""
+    click = click_for("single", 2)
+    lines = [click, '{"a":' + "[" * 1015, '{"op":"cancel","id":1' + "0" * 400 + "}", "quit", "status", "grasp lemon"]
+    done = subprocess.run(run_args(), input="\n".join(lines) + "\n", capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    replies = [json.loads(line) for line in done.stdout.splitlines() if '"event":"ack"' in line or '"event":"result"' in line]
+    acks = [r for r in replies if r["event"] == "ack"]
+    assert [(a["accepted"], a.get("reason")) for a in acks] == [
+        (True, None), (False, "malformed"), (False, "malformed"), (True, None), (False, "after_quit"), (False, "after_quit")]
+    (result,) = [r for r in replies if r["event"] == "result"]
+    assert result["id"] == acks[0]["id"] and result["success"], result
+
+
+@pytest.fixture
+def reference_weights():
+    from tests.executive.conftest import REFERENCE_WEIGHTS
+
+    if not REFERENCE_WEIGHTS.is_file():
+        pytest.skip(f"reference grasp network weights absent at {REFERENCE_WEIGHTS}")
