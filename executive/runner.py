@@ -103,7 +103,7 @@ class Runner:
     def step(self) -> None:
         """One iteration: instructions, one tick, advance robot time."""
         self.handle_inbox()
-        self.tree.tick()
+        self._tick()
         self.ticks += 1
         self._close_finished_clients()
         if self.reproducible:
@@ -111,6 +111,20 @@ class Runner:
                 if self._interrupted is not None:
                     return  # Ctrl-C / SIGTERM must not wait for a long (or stuck) job
         self.stack.robot.advance(self.dt)
+
+    def _tick(self) -> None:
+        """One tick of the tree. A bug in a leaf's own update costs its cycle, not the executive: the arm is
+        stopped, the instruction reports ``internal_error``, and the tree starts over at the next instruction."""
+        try:
+            self.tree.tick()
+        except Exception as exc:
+            self.stack.robot.arm.stop()
+            print(f"executive: internal error in the tree: {bug_line(exc)}", file=sys.stderr)
+            self.tree.root.stop(py_trees.common.Status.INVALID)
+            current, cycle = self.stack.instructions.current, self.stack.cycle
+            if current is not None:
+                self._result_without_cycle(current, "internal_error", bug_line(exc), cycle.attempts if cycle else 0)
+            self.stack.cycle = None
 
     @property
     def finished(self) -> bool:
@@ -207,10 +221,10 @@ class Runner:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else str(line)
         return self._ack(client, accepted=False, reason=reason, message=message, line=text[:200].strip())
 
-    def _result_without_cycle(self, instruction, reason: str, message: str) -> None:
+    def _result_without_cycle(self, instruction, reason: str, message: str, attempts: int = 0) -> None:
         self.stack.events.emit(
             "result", to=instruction.client, id=instruction.id, success=False, reason=reason, message=message,
-            instruction=instruction.describe(), attempts=0,
+            instruction=instruction.describe(), attempts=attempts,
         )
         self.stack.instructions.finish(instruction.id)
 

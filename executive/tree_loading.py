@@ -38,6 +38,8 @@ MAX_TREE_FILE_BYTES = 1 << 20
 # Ranges of py_trees' own decorators' arguments (the project's nodes declare theirs beside their ports).
 BUILTIN_BOUNDS = {"Retry": {"num_failures": (1, 100)}, "Repeat": {"num_success": (-1, 10_000)},
                   "Timeout": {"duration": (0.0, 86_400.0)}}
+VALUE_TYPES = (str, int, float, bool)  # what a tree file can write as a port's value; anything else comes by key
+CONSTANT_KEY_SUFFIX = "__const"  # py_trees' key for a port given a value in the file (PortsMixin._constant_storage_key)
 TREE_FILE = Path(__file__).resolve().parent.parent / "trees" / "grasp_cycle.xml"
 
 
@@ -64,11 +66,12 @@ def read_elements(path: Path) -> Element:
     a tree file needs none), nesting deeper than MAX_TREE_DEPTH and files over MAX_TREE_FILE_BYTES.
     """
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as file:
+            data = file.read(MAX_TREE_FILE_BYTES + 1)  # bounded: the path may name a device or a pipe
     except OSError as exc:
         raise UserError(f"{path}: cannot read tree file ({exc.strerror}); pass an existing BehaviorTree.CPP XML file") from None
     if len(data) > MAX_TREE_FILE_BYTES:
-        raise UserError(f"{path}: {len(data)} bytes is not a tree file (at most {MAX_TREE_FILE_BYTES})")
+        raise UserError(f"{path}: larger than a tree file can be ({MAX_TREE_FILE_BYTES} bytes)")
     parser = xml.parsers.expat.ParserCreate()
     open_elements: list[Element] = []
     roots: list[Element] = []
@@ -189,8 +192,12 @@ def _check_ports_node(element: Element, cls) -> None:
             continue
         if attribute in inputs:
             if not _is_key(element, attribute, value):
-                _check_value(element, attribute, value, inputs[attribute].data_type, "input port",
-                             _port_bounds(inputs[attribute]))
+                data_type = inputs[attribute].data_type
+                if data_type not in VALUE_TYPES:
+                    type_name = getattr(data_type, "__name__", str(data_type))
+                    raise _error(element, element.file, f"{element.tag}: input port '{attribute}' carries a {type_name} "
+                                                        f"from another node: name its blackboard key, like {attribute}=\"{{{attribute}}}\"")
+                _check_value(element, attribute, value, data_type, "input port", _port_bounds(inputs[attribute]))
         elif attribute in outputs:
             if not _is_key(element, attribute, value):
                 raise _error(
@@ -373,8 +380,8 @@ def check_data_flow(root: py_trees.behaviour.Behaviour, validator: _Validator) -
             if not info.required or info.has_default:
                 continue
             key = node._get_blackboard_key(port)
-            if CONST_PREFIX in key or key in written:
-                continue
+            if CONST_PREFIX in key or key.endswith(CONSTANT_KEY_SUFFIX) or key in written:
+                continue  # a value written in the file (py_trees stores it under the node's own constant key)
             label = node.name.rsplit(".", 1)[-1]
             elements = named.get(label, [])
             element = elements[0] if len(elements) == 1 else None

@@ -446,11 +446,12 @@ def load_scene_file(path: str | Path) -> SceneSpec:
     """Read a JSON scene file (see the module docstring for its format)."""
     path = Path(path)
     try:
-        raw = path.read_bytes()
+        with open(path, "rb") as file:
+            raw = file.read(MAX_SCENE_FILE_BYTES + 1)  # bounded: the path may name a device or a pipe
     except OSError as exc:
-        raise SceneError(f"{path}: cannot read scene file ({exc.strerror})") from exc
+        raise SceneError(f"{path}: cannot read scene file ({exc.strerror})") from None
     if len(raw) > MAX_SCENE_FILE_BYTES:
-        raise SceneError(f"{path}: {len(raw)} bytes is not a scene file (at most {MAX_SCENE_FILE_BYTES})")
+        raise SceneError(f"{path}: larger than a scene file can be ({MAX_SCENE_FILE_BYTES} bytes)")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:

@@ -1,5 +1,5 @@
 """Fault injection through the real tree in simulation: a camera without frames, a failing grasp network or
-detector, IK that finds nothing, an arm fault in the middle of a trajectory.
+detector, IK that finds nothing, an arm fault in the middle of a trajectory, a bug that raises inside a leaf mid-grasp.
 
 For each: the instruction's one result names the fault's reason, the arm is left stopped, and once the
 fault clears the next instruction grasps its object. Faults are injected by wrapping the real component;
@@ -52,6 +52,24 @@ class NoIk(Fault):
         return self.real.plan(*args, **kwargs)
 
 
+class GripperBug(Fault):
+    """Once the fingers have been told to close, reading their state raises: a bug inside a leaf's own update
+    (not a worker job), which py_trees lets out of the tick."""
+
+    def __init__(self, real):
+        super().__init__(real)
+        self.closed = False
+
+    def close(self, force=None):
+        self.closed = True
+        self.real.close(force)
+
+    def status(self):
+        if self.active and self.closed:
+            raise RuntimeError("injected: finger state unreadable")
+        return self.real.status()
+
+
 class FaultingArm(Fault):
     """Each trajectory reports a fault a third of the way through, while the real arm goes on moving: the
     executive itself must stop it (as on a real arm whose adapter saw a fault it cannot vouch for)."""
@@ -96,6 +114,11 @@ def ik(stack):
     return fault
 
 
+def gripper(stack):
+    stack.robot.gripper = fault = GripperBug(stack.robot.gripper)
+    return fault
+
+
 def arm(stack):
     stack.robot.arm = fault = FaultingArm(stack.robot.arm, stack.robot.now)
     return fault
@@ -107,6 +130,7 @@ FAULTS = [  # (injector, the instruction, the reason its result must give)
     (detector, "grasp", "internal_error"),
     (ik, "click", "unreachable"),
     (arm, "click", "driver_error"),
+    (gripper, "click", "internal_error"),
 ]
 
 

@@ -68,6 +68,8 @@ def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, gr
             assert failed[0]["stage"] == "Pick" and failed[0]["reason"].startswith("connection_lost")
             # The executive keeps serving: once roslibpy is back, the next instruction picks the object.
             assert runner.run_until(lambda: stack.robot.arm.connected, int(10 * TICK_HZ)), "no reconnection"
+            # The driver kept running the goal while the connection was down: the adapter cancels it on return.
+            assert runner.run_until(lambda: bool(server.cancels), int(3 * TICK_HZ)), "the orphaned goal ran on"
             runner.run_until(lambda: False, int(0.3 * TICK_HZ))
             runner.submit(click_on(server))
             assert runner.run_until(lambda: len(results()) == 2, int(30 * TICK_HZ)), "the second cycle did not end"
