@@ -28,12 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(f"executive.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"executive.commands.{name}":
-                continue  # sub-command not built yet
-            raise
+        module = importlib.import_module(f"executive.commands.{name}")
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)

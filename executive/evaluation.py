@@ -295,10 +295,10 @@ def run_trials(specs, workers: int, weights=None, detector_weights=None, tree_fi
     Corrected trials run ``tree_file`` (default trees/grasp_cycle.xml), raw ones ``raw_tree_file``
     (default trees/grasp_cycle_no_correction.xml, the same cycle without the correction stage).
     """
-    from executive.tree_loading import TREE_FILE
+    from executive.tree_loading import TREE_FILE, packaged_tree
 
     tree_file = tree_file or TREE_FILE
-    raw_tree_file = raw_tree_file or TREE_FILE.with_name("grasp_cycle_no_correction.xml")
+    raw_tree_file = raw_tree_file or packaged_tree("grasp_cycle_no_correction.xml")
     init_args = (weights, detector_weights, tree_file, raw_tree_file)
     results: list[TrialResult] = []
     if not specs:

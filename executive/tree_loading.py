@@ -15,6 +15,7 @@ known to be well formed.
 from __future__ import annotations
 
 import difflib
+import importlib.resources
 import inspect
 import math
 import typing
@@ -40,7 +41,14 @@ BUILTIN_BOUNDS = {"Retry": {"num_failures": (1, 100)}, "Repeat": {"num_success":
                   "Timeout": {"duration": (0.0, 86_400.0)}}
 VALUE_TYPES = (str, int, float, bool)  # what a tree file can write as a port's value; anything else comes by key
 CONSTANT_KEY_SUFFIX = "__const"  # py_trees' key for a port given a value in the file (PortsMixin._constant_storage_key)
-TREE_FILE = Path(__file__).resolve().parent.parent / "trees" / "grasp_cycle.xml"
+
+
+def packaged_tree(name: str) -> Path:
+    """A tree file installed with the package (``trees/``), found wherever the package was installed."""
+    return Path(str(importlib.resources.files("trees").joinpath(name)))
+
+
+TREE_FILE = packaged_tree("grasp_cycle.xml")
 
 
 @dataclass
