@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 
 from executive.defaults import DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_CLIENTS
-from executive.errors import UserError, bug_line
+from executive.errors import Rejection, UserError, bug_line
 from executive.events import encode
 from executive.instructions import MAX_LINE_LENGTH
 from executive.runner import Runner
@@ -291,7 +291,7 @@ class TcpServer:
         name = f"tcp-{next(self._ids)}"
         connection = _Connection(name, sock, f"{peer[0]}:{peer[1]}", authenticated=self.token is None)
         if len(self._connections) >= self.max_clients:
-            self._notice(connection, "refused", "too_many_clients",
+            self._notice(connection, "refused", Rejection.TOO_MANY_CLIENTS,
                          f"the executive serves at most {self.max_clients} clients at once; try again later")
             self._hang_up(connection)
             return
@@ -305,7 +305,7 @@ class TcpServer:
         self.runner.connect(connection.name, lambda event: self._send(connection, event),
                             lambda: self._close_when_flushed(connection))
 
-    def _notice(self, connection: _Connection, status: str, reason: str, message: str) -> None:
+    def _notice(self, connection: _Connection, status: str, reason: Rejection, message: str) -> None:
         """A line from the server itself about this connection (it never reaches the runner's log)."""
         event = {"event": "connection", "status": status, "reason": reason, "message": message}
         with connection.lock:
@@ -340,7 +340,7 @@ class TcpServer:
         accepted = offered is not None and hmac.compare_digest(offered, self.token)
         ack = {"event": "ack", "accepted": accepted, "op": "auth"}
         if not accepted:
-            ack["reason"] = "unauthorized"
+            ack["reason"] = Rejection.UNAUTHORIZED
             ack["message"] = "wrong token" if offered is not None else \
                 "this executive needs a token: send 'auth TOKEN' as the first line"
             print(f"executive run: refused {connection.peer} ({ack['message']})", file=sys.stderr)
@@ -366,7 +366,7 @@ class TcpServer:
                 connection.close_after_flush = True
             return
         if rest.strip():
-            self.runner.refuse_line(connection.name, "incomplete_line",
+            self.runner.refuse_line(connection.name, Rejection.INCOMPLETE_LINE,
                                     "the connection closed before this line's newline arrived: it was not run", rest)
         self.runner.end_of_input(connection.name)
 
@@ -399,10 +399,10 @@ class TcpServer:
                 print(f"executive run: dropped {connection.name} ({connection.peer}): it reads nothing", file=sys.stderr)
                 self._drop(connection)
             elif not connection.authenticated and now - connection.opened_at > AUTH_TIMEOUT_S:
-                self._notice(connection, "closed", "auth_timeout", f"no 'auth TOKEN' line within {AUTH_TIMEOUT_S:g} s")
+                self._notice(connection, "closed", Rejection.AUTH_TIMEOUT, f"no 'auth TOKEN' line within {AUTH_TIMEOUT_S:g} s")
                 self._drop(connection)
             elif connection.reading and now - connection.last_active > self.idle_timeout_s:
-                self._notice(connection, "closed", "idle_timeout",
+                self._notice(connection, "closed", Rejection.IDLE_TIMEOUT,
                              f"nothing sent or received for {self.idle_timeout_s:g} s (send status to keep a connection open)")
                 self._drop(connection)
             else:

@@ -27,6 +27,8 @@ import math
 from collections import deque
 from dataclasses import dataclass, field
 
+from executive.errors import CycleReason, Rejection
+
 MAX_LINE_LENGTH = 1024  # bytes; a longer line is rejected as over-long
 # An instruction is one flat JSON object; deeper nesting is refused before decoding, so no line can
 # exhaust the decoder's recursion.
@@ -43,9 +45,9 @@ FIELDS = {"click": {"u", "v"}, "grasp": {"category"}, "cancel": {"id"}}
 class InstructionError(Exception):
     """A line that is not a valid instruction; ``reason`` is the rejection code."""
 
-    def __init__(self, reason: str, message: str):
+    def __init__(self, reason: Rejection, message: str):
         super().__init__(message)
-        self.reason = reason
+        self.reason = Rejection(reason)
 
 
 @dataclass(frozen=True)
@@ -86,17 +88,17 @@ def _as_int(value, what: str, low: int, high: int) -> int:
     """An integer from a JSON number or a word of text; ``what`` names it in the message."""
     problem = f"{what} must be an integer, got {shorten(value)}"
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
-        raise InstructionError("malformed", problem)
+        raise InstructionError(Rejection.MALFORMED, problem)
     if isinstance(value, str) and len(value.strip().lstrip("+-").lstrip("0")) > MAX_NUMBER_DIGITS:
-        raise InstructionError("malformed", f"{what}: {shorten(value)} has more than {MAX_NUMBER_DIGITS} digits")
+        raise InstructionError(Rejection.MALFORMED, f"{what}: {shorten(value)} has more than {MAX_NUMBER_DIGITS} digits")
     try:
         number = float(value)
     except (ValueError, OverflowError):
-        raise InstructionError("malformed", problem) from None
+        raise InstructionError(Rejection.MALFORMED, problem) from None
     if not math.isfinite(number) or not number.is_integer():
-        raise InstructionError("malformed", problem)
+        raise InstructionError(Rejection.MALFORMED, problem)
     if not low <= number <= high:
-        raise InstructionError("out_of_range", f"{what} must be in {low}..{high}, got {shorten(value)}")
+        raise InstructionError(Rejection.OUT_OF_RANGE, f"{what} must be in {low}..{high}, got {shorten(value)}")
     return int(number)
 
 
@@ -124,26 +126,26 @@ def _json_depth(text: str) -> int:
 
 def _json_integer(literal: str) -> int:
     if len(literal.lstrip("-")) > MAX_NUMBER_DIGITS:
-        raise InstructionError("malformed", f"number {shorten(literal)} has more than {MAX_NUMBER_DIGITS} digits")
+        raise InstructionError(Rejection.MALFORMED, f"number {shorten(literal)} has more than {MAX_NUMBER_DIGITS} digits")
     return int(literal)
 
 
 def _json_constant(name: str):
-    raise InstructionError("malformed", f"{name} is not a number an instruction can use")
+    raise InstructionError(Rejection.MALFORMED, f"{name} is not a number an instruction can use")
 
 
 def _from_json(line: str) -> dict:
     if _json_depth(line) > MAX_JSON_DEPTH:
-        raise InstructionError("malformed", f"JSON nested deeper than {MAX_JSON_DEPTH} levels; an instruction is one flat object")
+        raise InstructionError(Rejection.MALFORMED, f"JSON nested deeper than {MAX_JSON_DEPTH} levels; an instruction is one flat object")
     try:
         obj = json.loads(line, parse_int=_json_integer, parse_constant=_json_constant)
     except json.JSONDecodeError as exc:
-        raise InstructionError("malformed", f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+        raise InstructionError(Rejection.MALFORMED, f"not valid JSON ({exc.msg} at column {exc.colno})") from None
     if not isinstance(obj, dict) or not isinstance(obj.get("op"), str):
-        raise InstructionError("malformed", 'a JSON instruction must be an object with a string "op"')
+        raise InstructionError(Rejection.MALFORMED, 'a JSON instruction must be an object with a string "op"')
     unknown = sorted(set(obj) - {"op"} - FIELDS.get(obj["op"].lower(), set()))
     if unknown:
-        raise InstructionError("malformed", f"{shorten(obj['op'], 20)} takes no field {shorten(unknown[0], 30)}")
+        raise InstructionError(Rejection.MALFORMED, f"{shorten(obj['op'], 20)} takes no field {shorten(unknown[0], 30)}")
     return obj
 
 
@@ -153,18 +155,18 @@ def _from_text(line: str) -> dict:
     args = words[1:]
     if op == "click":
         if len(args) != 2:
-            raise InstructionError("malformed", "usage: click U V (two integer pixel coordinates)")
+            raise InstructionError(Rejection.MALFORMED, "usage: click U V (two integer pixel coordinates)")
         return {"op": op, "u": args[0], "v": args[1]}
     if op == "grasp":
         if len(args) != 1:
-            raise InstructionError("malformed", "usage: grasp CATEGORY (one category name)")
+            raise InstructionError(Rejection.MALFORMED, "usage: grasp CATEGORY (one category name)")
         return {"op": op, "category": args[0]}
     if op == "cancel":
         if len(args) > 1:
-            raise InstructionError("malformed", "usage: cancel [ID]")
+            raise InstructionError(Rejection.MALFORMED, "usage: cancel [ID]")
         return {"op": op, "id": args[0]} if args else {"op": op}
     if args:
-        raise InstructionError("malformed", f"usage: {shorten(op, 20)} (takes no arguments)")
+        raise InstructionError(Rejection.MALFORMED, f"usage: {shorten(op, 20)} (takes no arguments)")
     return {"op": op}
 
 
@@ -176,41 +178,41 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
     """
     if isinstance(line, bytes):
         if len(line) > MAX_LINE_LENGTH:
-            raise InstructionError("line_too_long", f"instruction longer than {MAX_LINE_LENGTH} bytes")
+            raise InstructionError(Rejection.LINE_TOO_LONG, f"instruction longer than {MAX_LINE_LENGTH} bytes")
         try:
             line = line.decode("utf-8")
         except UnicodeDecodeError:
-            raise InstructionError("malformed", "instruction is not UTF-8 text") from None
+            raise InstructionError(Rejection.MALFORMED, "instruction is not UTF-8 text") from None
     if len(line.encode("utf-8", "surrogatepass")) > MAX_LINE_LENGTH:
-        raise InstructionError("line_too_long", f"instruction longer than {MAX_LINE_LENGTH} bytes")
+        raise InstructionError(Rejection.LINE_TOO_LONG, f"instruction longer than {MAX_LINE_LENGTH} bytes")
     line = line.strip()
     if not line:
-        raise InstructionError("malformed", "empty instruction")
+        raise InstructionError(Rejection.MALFORMED, "empty instruction")
     fields = _from_json(line) if line.startswith("{") else _from_text(line)
     op = fields["op"].lower()
     if op == "click":
         if "u" not in fields or "v" not in fields:
-            raise InstructionError("malformed", 'a click needs "u" and "v" pixel coordinates')
+            raise InstructionError(Rejection.MALFORMED, 'a click needs "u" and "v" pixel coordinates')
         width, height = image_size
         try:
             u = _as_int(fields["u"], "u", 0, width - 1)
             v = _as_int(fields["v"], "v", 0, height - 1)
         except InstructionError as exc:
-            if exc.reason != "out_of_range":
+            if exc.reason != Rejection.OUT_OF_RANGE:
                 raise
             raise InstructionError(
-                "outside_image", f"pixel ({shorten(fields['u'], 16)}, {shorten(fields['v'], 16)}) is outside the "
+                Rejection.OUTSIDE_IMAGE, f"pixel ({shorten(fields['u'], 16)}, {shorten(fields['v'], 16)}) is outside the "
                                  f"{width}x{height} camera image"
             ) from None
         return Request("click", u=u, v=v)
     if op == "grasp":
         category = fields.get("category")
         if not isinstance(category, str) or not category:
-            raise InstructionError("malformed", 'a grasp needs a "category" name')
+            raise InstructionError(Rejection.MALFORMED, 'a grasp needs a "category" name')
         category = category.lower()
         if category not in categories:
             raise InstructionError(
-                "unknown_category", f"unknown category {shorten(category)}; known categories: {', '.join(categories)}"
+                Rejection.UNKNOWN_CATEGORY, f"unknown category {shorten(category)}; known categories: {', '.join(categories)}"
             )
         return Request("grasp", category=category)
     if op == "cancel":
@@ -219,7 +221,7 @@ def parse_line(line: str | bytes, image_size: tuple[int, int], categories: tuple
     if op in CONTROL_OPS:
         return Request(op)
     raise InstructionError(
-        "malformed", f"unknown instruction {shorten(op, 30)}; expected one of: {', '.join(GRASP_OPS + CONTROL_OPS)}"
+        Rejection.MALFORMED, f"unknown instruction {shorten(op, 30)}; expected one of: {', '.join(GRASP_OPS + CONTROL_OPS)}"
     )
 
 
@@ -257,7 +259,7 @@ class InstructionQueue:
             self.current = None
         self.cancelled.pop(instruction_id, None)
 
-    def cancel_current(self, reason: str = "cancelled") -> Instruction | None:
+    def cancel_current(self, reason: CycleReason = CycleReason.CANCELLED) -> Instruction | None:
         if self.current is not None:
             self.cancelled[self.current.id] = reason
         return self.current

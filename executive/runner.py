@@ -31,7 +31,7 @@ from typing import Callable
 import py_trees
 
 from executive.defaults import DEFAULT_TICK_HZ, MAX_TICK_HZ, MIN_TICK_HZ
-from executive.errors import bug_line
+from executive.errors import CycleReason, Rejection, bug_line
 from executive.instructions import GRASP_OPS, InstructionError, parse_line
 from executive.stack import Stack
 
@@ -74,7 +74,7 @@ class Runner:
         if lines:
             self.inbox.put(("lines", client, list(lines)))
 
-    def refuse_line(self, client: str, reason: str, message: str, line: str | bytes) -> None:
+    def refuse_line(self, client: str, reason: Rejection, message: str, line: str | bytes) -> None:
         """A channel's own verdict on a line it will not pass on: the client gets it as a rejection ack."""
         self.inbox.put(("refuse", client, (reason, message, line)))
 
@@ -123,7 +123,7 @@ class Runner:
             self.tree.root.stop(py_trees.common.Status.INVALID)
             current, cycle = self.stack.instructions.current, self.stack.cycle
             if current is not None:
-                self._result_without_cycle(current, "internal_error", bug_line(exc), cycle.attempts if cycle else 0)
+                self._result_without_cycle(current, CycleReason.INTERNAL_ERROR, bug_line(exc), cycle.attempts if cycle else 0)
             self.stack.cycle = None
 
     @property
@@ -168,7 +168,7 @@ class Runner:
         queue_ = self.stack.instructions
         withdrawn = ([queue_.current] if queue_.current is not None else []) + queue_.drop_pending()
         for instruction in withdrawn:
-            self._result_without_cycle(instruction, "interrupted", "the executive was interrupted")
+            self._result_without_cycle(instruction, CycleReason.INTERRUPTED, "the executive was interrupted")
         queue_.current = None
         return code
 
@@ -217,11 +217,11 @@ class Runner:
     def _ack(self, client: str, **fields) -> dict:
         return self.stack.events.emit("ack", to=client, **fields)
 
-    def _reject(self, client: str, reason: str, message: str, line) -> dict:
+    def _reject(self, client: str, reason: Rejection, message: str, line) -> dict:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else str(line)
         return self._ack(client, accepted=False, reason=reason, message=message, line=text[:200].strip())
 
-    def _result_without_cycle(self, instruction, reason: str, message: str, attempts: int = 0) -> None:
+    def _result_without_cycle(self, instruction, reason: CycleReason, message: str, attempts: int = 0) -> None:
         self.stack.events.emit(
             "result", to=instruction.client, id=instruction.id, success=False, reason=reason, message=message,
             instruction=instruction.describe(), attempts=attempts,
@@ -234,7 +234,7 @@ class Runner:
             self._handle_line(line, client)
         except Exception as exc:  # a bug costs this line its instruction, never the executive or other clients
             print(f"executive: internal error handling a line from {client}: {bug_line(exc)}", file=sys.stderr)
-            self._reject(client, "internal_error", bug_line(exc), line)
+            self._reject(client, Rejection.INTERNAL_ERROR, bug_line(exc), line)
 
     def _handle_line(self, line: str | bytes, client: str) -> None:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else line
@@ -243,7 +243,7 @@ class Runner:
         if self.quitting or client in self._leaving:
             who = "the executive is finishing its queued cycles and will exit" if self.quitting \
                 else "this connection sent quit; open a new one"
-            self._reject(client, "after_quit", f"{who}: the line was not run", line)
+            self._reject(client, Rejection.AFTER_QUIT, f"{who}: the line was not run", line)
             return
         queue_ = self.stack.instructions
         try:
@@ -252,7 +252,7 @@ class Runner:
             self._reject(client, exc.reason, str(exc), line)
             return
         if request.op == "grasp" and self.stack.detector is None:
-            self._reject(client, "detector_unavailable", f"category grasps need the detector: {self.stack.detector_error}", line)
+            self._reject(client, Rejection.DETECTOR_UNAVAILABLE, f"category grasps need the detector: {self.stack.detector_error}", line)
             return
         if request.op in GRASP_OPS:
             ahead = len(queue_.pending) + (queue_.current is not None)
@@ -262,20 +262,20 @@ class Runner:
             self._cancel(request.target_id, client, line)
         elif request.op == "stop":
             self.stack.robot.arm.stop()
-            stopped = queue_.cancel_current("stopped")
+            stopped = queue_.cancel_current(CycleReason.STOPPED)
             dropped = queue_.drop_pending()
             self._ack(
                 client, accepted=True, id=queue_.new_id(), op="stop",
                 cancels=[i.id for i in ([stopped] if stopped else []) + dropped],
             )
             for instruction in dropped:
-                self._result_without_cycle(instruction, "stopped", "withdrawn by stop before its cycle began")
+                self._result_without_cycle(instruction, CycleReason.STOPPED, "withdrawn by stop before its cycle began")
         elif request.op == "status":
             self._ack(client, accepted=True, id=queue_.new_id(), op="status", state=self.status())
         elif request.op == "subscribe":
             send = self.stack.events.replies.get(client)
             if send is None:
-                self._reject(client, "already_receives_events", "this channel already receives every event", line)
+                self._reject(client, Rejection.ALREADY_RECEIVES_EVENTS, "this channel already receives every event", line)
                 return
             self.stack.events.subscribers[client] = send
             self._ack(client, accepted=True, id=queue_.new_id(), op="subscribe")
@@ -291,19 +291,19 @@ class Runner:
         current = queue_.current
         if target_id is None and current is None:
             if not queue_.pending:
-                self._reject(client, "nothing_to_cancel", "no grasp cycle is running or queued", line)
+                self._reject(client, Rejection.NOTHING_TO_CANCEL, "no grasp cycle is running or queued", line)
                 return
             target_id = queue_.pending[0].id  # the cycle about to start
         if current is not None and target_id in (None, current.id):
-            queue_.cancel_current("cancelled")
+            queue_.cancel_current(CycleReason.CANCELLED)
             self._ack(client, accepted=True, id=queue_.new_id(), op="cancel", cancels=current.id)
             return
         withdrawn = queue_.remove_pending(target_id)
         if withdrawn is None:
-            self._reject(client, "unknown_id", f"no running or queued instruction has id {target_id}", line)
+            self._reject(client, Rejection.UNKNOWN_ID, f"no running or queued instruction has id {target_id}", line)
             return
         self._ack(client, accepted=True, id=queue_.new_id(), op="cancel", cancels=target_id)
-        self._result_without_cycle(withdrawn, "cancelled", "withdrawn by cancel before its cycle began")
+        self._result_without_cycle(withdrawn, CycleReason.CANCELLED, "withdrawn by cancel before its cycle began")
 
     def status(self) -> dict:
         queue_ = self.stack.instructions

@@ -29,7 +29,7 @@ from py_trees.ports import CONST_PREFIX, PortsMixin
 from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
 from executive.behaviours.ports import NumberPort
-from executive.errors import UserError
+from executive.errors import REGISTRIES, UserError, tree_reasons
 
 COMPOSITE_ATTRIBUTES = {"name", "memory", "policy"}
 PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
@@ -167,6 +167,18 @@ def _check_value(element: Element, attribute: str, value: str, data_type, what: 
             raise _error(element, element.file, f"{element.tag}: {what} '{attribute}' must be {limits}, got {value!r}")
 
 
+def _check_reasons(element: Element, attribute: str, value: str) -> None:
+    """Every code in a ``recover_on`` / ``give_up_on`` list is one some registry holds (a typo would never match)."""
+    from executive.behaviours.control import reason_list
+
+    known = tree_reasons()
+    for code in reason_list(value):
+        if code not in known:
+            raise _error(element, element.file,
+                         f"{element.tag}: '{attribute}' names unknown reason code {code!r}{_suggest(code, known)}; "
+                         "`executive show --nodes-model` lists the codes")
+
+
 def _port_bounds(info) -> tuple[float, float] | None:
     return (info.low, info.high) if isinstance(info, NumberPort) else None
 
@@ -186,6 +198,8 @@ def _check_config(element: Element, cls, attributes: dict) -> None:
         if _is_key(element, attribute, value):
             raise _error(element, element.file, f"{element.tag}: attribute '{attribute}' takes a value, not a blackboard key")
         _check_value(element, attribute, value, hints.get(attribute), "attribute", bounds.get(attribute))
+        if attribute in getattr(cls, "REASON_ATTRIBUTES", ()):
+            _check_reasons(element, attribute, value)
     for pname, param in parameters.items():
         if param.default is inspect.Parameter.empty and pname not in attributes:
             raise _error(element, element.file, f"{element.tag}: missing required attribute '{pname}'")
@@ -355,6 +369,16 @@ def nodes_model_xml(registry: dict) -> str:
             lines.append(f"    <input_port name={quoteattr(name)} default={quoteattr(str(param.default))}/>")
         lines.append(f"  </{kind}>")
     lines.append("</TreeNodesModel>")
+    return "\n".join(lines)
+
+
+def reason_codes_comment() -> str:
+    """Every registered reason code with its meaning, as an XML comment to print beside the nodes model."""
+    lines = ["<!-- Reason codes a failure carries (what recover_on / give_up_on may name), by package:"]
+    for package, registry in REGISTRIES.items():
+        for member in registry:
+            lines.append(f"  {package:<10} {member.value:<24} {member.meaning.replace('--', '-')}")
+    lines.append("-->")
     return "\n".join(lines)
 
 

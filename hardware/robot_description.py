@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 
 CONFIG_FILE = Path(__file__).with_name("jaco2.toml")
 
@@ -56,7 +56,7 @@ class RobotDescription:
             for joint in self.finger_joints + self.finger_tip_joints:
                 text, n = re.subn(rf'(<joint name="{joint}" type=")fixed(")', r"\1revolute\2", text)
                 if n != 1:
-                    raise HardwareError("bad_urdf", f"{self.urdf_path}: finger joint {joint} not found as a fixed joint")
+                    raise HardwareError(HardwareReason.BAD_URDF, f"{self.urdf_path}: finger joint {joint} not found as a fixed joint")
         return text
 
 
@@ -64,10 +64,10 @@ def _package_root() -> Path:
     try:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError as exc:
-        raise HardwareError("bad_urdf", "example-robot-data is not installed: pip install example-robot-data") from exc
+        raise HardwareError(HardwareReason.BAD_URDF, "example-robot-data is not installed: pip install example-robot-data") from exc
     root = Path(dist.locate_file("cmeel.prefix/share/example-robot-data"))
     if not root.is_dir():
-        raise HardwareError("bad_urdf", f"example-robot-data has no robot folder at {root}: reinstall the package")
+        raise HardwareError(HardwareReason.BAD_URDF, f"example-robot-data has no robot folder at {root}: reinstall the package")
     return root
 
 
@@ -77,12 +77,12 @@ def load_description(config_file: Path = CONFIG_FILE) -> RobotDescription:
     try:
         cfg = tomllib.loads(Path(config_file).read_text())
     except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise HardwareError("bad_config", f"{config_file}: cannot read robot config ({exc})") from exc
+        raise HardwareError(HardwareReason.BAD_CONFIG, f"{config_file}: cannot read robot config ({exc})") from exc
     root = _package_root()
     robot = cfg["robot"]
     urdf = root / robot["urdf"]
     if not urdf.is_file():
-        raise HardwareError("bad_urdf", f"{urdf}: URDF not found in example-robot-data")
+        raise HardwareError(HardwareReason.BAD_URDF, f"{urdf}: URDF not found in example-robot-data")
     return RobotDescription(
         urdf_path=urdf,
         package_root=root,

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.types import JointLimits, JointTrajectory
 
 LIMIT_EPS = 1e-9
@@ -29,28 +29,28 @@ def checked_trajectory(trajectory: JointTrajectory, joint_names: tuple[str, ...]
     dof = len(joint_names)
     names = tuple(trajectory.joint_names)
     if len(names) != dof:
-        refuse("bad_trajectory", f"{len(names)} joint names given, the arm has {dof}: {', '.join(joint_names)}")
+        refuse(HardwareReason.BAD_TRAJECTORY, f"{len(names)} joint names given, the arm has {dof}: {', '.join(joint_names)}")
     if names != tuple(joint_names):
-        refuse("bad_trajectory", f"joint names {list(names)} do not match the arm's {list(joint_names)} (same order)")
+        refuse(HardwareReason.BAD_TRAJECTORY, f"joint names {list(names)} do not match the arm's {list(joint_names)} (same order)")
     times = np.asarray(trajectory.times, dtype=float)
     positions = np.asarray(trajectory.positions, dtype=float)
     if times.ndim != 1 or len(times) < min_samples:
-        refuse("bad_trajectory", f"times must be a 1-D array of at least {min_samples} sample(s), in seconds")
+        refuse(HardwareReason.BAD_TRAJECTORY, f"times must be a 1-D array of at least {min_samples} sample(s), in seconds")
     if positions.shape != (len(times), dof):
-        refuse("bad_trajectory", f"positions have shape {positions.shape}, expected ({len(times)}, {dof}) (one row per time)")
+        refuse(HardwareReason.BAD_TRAJECTORY, f"positions have shape {positions.shape}, expected ({len(times)}, {dof}) (one row per time)")
     if not (np.all(np.isfinite(times)) and np.all(np.isfinite(positions))):
-        refuse("bad_trajectory", "times or positions contain NaN or infinity")
+        refuse(HardwareReason.BAD_TRAJECTORY, "times or positions contain NaN or infinity")
     if abs(times[0]) > LIMIT_EPS or np.any(np.diff(times) <= 0.0):
-        refuse("bad_trajectory", "times must start at 0 and increase strictly")
+        refuse(HardwareReason.BAD_TRAJECTORY, "times must start at 0 and increase strictly")
     velocities = None
     if trajectory.velocities is not None:
         velocities = np.asarray(trajectory.velocities, dtype=float)
         if velocities.shape != positions.shape or not np.all(np.isfinite(velocities)):
-            refuse("bad_trajectory", f"velocities must be finite with shape {positions.shape}")
+            refuse(HardwareReason.BAD_TRAJECTORY, f"velocities must be finite with shape {positions.shape}")
     outside = (positions < limits.lower - LIMIT_EPS) | (positions > limits.upper + LIMIT_EPS)
     if np.any(outside):
         i, j = np.argwhere(outside)[0]
-        refuse("joint_limits", f"{joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
+        refuse(HardwareReason.JOINT_LIMITS, f"{joint_names[j]} = {positions[i, j]:.4f} rad at t = {times[i]:.3f} s "
                                f"is outside its limits [{limits.lower[j]:.4f}, {limits.upper[j]:.4f}] rad")
     speed = np.vstack([np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None], np.zeros((1, dof))])
     if velocities is not None:
@@ -58,6 +58,6 @@ def checked_trajectory(trajectory: JointTrajectory, joint_names: tuple[str, ...]
     too_fast = speed > limits.velocity * velocity_tolerance + 1e-6
     if np.any(too_fast):
         i, j = np.argwhere(too_fast)[0]
-        refuse("velocity_limits", f"{joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
+        refuse(HardwareReason.VELOCITY_LIMITS, f"{joint_names[j]} moves at {speed[i, j]:.3f} rad/s near t = {times[i]:.3f} s, "
                                   f"its limit is {limits.velocity[j]:.3f} rad/s")
     return times, positions, velocities

@@ -6,6 +6,8 @@ from enum import Enum
 
 import numpy as np
 
+from hardware.errors import HardwareReason
+
 
 @dataclass(frozen=True)
 class RGBDFrame:
@@ -78,7 +80,8 @@ class MotionStatus:
     state: MotionState
     elapsed: float = 0.0
     max_tracking_error: float = 0.0  # rad, largest |commanded - measured| so far
-    reason: str = ""  # "code" or "code: detail", e.g. "tracking_error: joint 2 blocked"
+    reason: HardwareReason | None = None  # why it stopped short (FAULT, STOPPED); None while moving or on success
+    detail: str = ""  # one line for people, e.g. "0.21 rad behind the trajectory (blocked or collided)"
 
 
 @dataclass(frozen=True)
@@ -86,4 +89,5 @@ class GripperStatus:
     opening: float  # m between the fingertips
     moving: bool
     holds_object: bool
-    reason: str = ""
+    reason: HardwareReason | None = None  # why it holds nothing (closed_empty, connection_lost, timeout)
+    detail: str = ""

@@ -1,24 +1,26 @@
-"""The error motion raises when it cannot produce a safe motion.
+"""The error motion raises when it cannot produce a safe motion, and the registry of its reason codes."""
+from __future__ import annotations
 
-Reason codes (snake_case, for the tree and the events):
+from hardware.errors import ReasonCode
 
-- ``unreachable``: the target lies beyond the arm's reach sphere.
-- ``no_convergence``: inverse kinematics found no solution from any seed.
-- ``joint_limits``: a solution exists only outside the joint limits, or a
-  trajectory sample leaves the position limits.
-- ``velocity_limits``: a trajectory sample exceeds a joint velocity limit.
-- ``table_clearance``: a fingertip, the wrist or the tool centre point would
-  come closer to the table than the clearance margin.
-- ``path_deviation``: a straight-line segment cannot be followed (the dense
-  inverse kinematics jumps between solution branches).
-- ``bad_input``: a pose, configuration or option is malformed.
-- ``trajectory_failed``: Ruckig could not time-parametrise a segment.
-"""
+
+class PlanningReason(ReasonCode):
+    """Why no safe motion could be planned."""
+
+    UNREACHABLE = "unreachable", "the target lies beyond the arm's reach"
+    NO_CONVERGENCE = "no_convergence", "inverse kinematics found no solution from any seed"
+    JOINT_LIMITS = "joint_limits", "a solution exists only outside the joint limits, or a sample leaves them"
+    VELOCITY_LIMITS = "velocity_limits", "a trajectory sample exceeds a joint velocity limit"
+    TABLE_CLEARANCE = "table_clearance", "a fingertip, the wrist or the tool centre would come too close to the table"
+    PATH_DEVIATION = "path_deviation", "a straight-line segment cannot be followed (the IK jumps between branches)"
+    TRAJECTORY_FAILED = "trajectory_failed", "Ruckig could not time-parametrise a segment"
+    BAD_INPUT = "bad_input", "a pose, configuration or option is malformed"
+    BAD_CONFIG = "bad_config", "the planner's settings in jaco2.toml are malformed"
 
 
 class PlanningError(Exception):
-    """Motion planning failed; ``reason`` is a snake_case code, the message one actionable line."""
+    """Motion planning failed: a PlanningReason and one actionable line."""
 
-    def __init__(self, reason: str, message: str):
+    def __init__(self, reason: PlanningReason | str, message: str):
         super().__init__(message)
-        self.reason = reason
+        self.reason = PlanningReason(reason)

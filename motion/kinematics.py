@@ -29,7 +29,7 @@ import pinocchio as pin
 
 from hardware.robot_description import RobotDescription, load_description
 from hardware.types import JointLimits
-from motion.errors import PlanningError
+from motion.errors import PlanningError, PlanningReason
 
 # Far end of a distal finger link in its own frame: its extreme point along
 # the approach axis with the fingers open (measured on the collision mesh).
@@ -79,7 +79,7 @@ class IKResult:
 
     success: bool
     q: np.ndarray
-    reason: str
+    reason: PlanningReason | None  # None on success
     iterations: int
     error: float
 
@@ -112,16 +112,16 @@ class ArmKinematics:
         self._continuous = np.zeros(6, dtype=bool)
         for i, name in enumerate(self.joint_names):
             if not self.model.existJointName(name):
-                raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: arm joint {name} not found")
+                raise PlanningError(PlanningReason.BAD_INPUT, f"URDF {self.description.urdf_path}: arm joint {name} not found")
             jid = self.model.getJointId(name)
             joint = self.model.joints[jid]
             # The batched forward kinematics below relies on every arm joint turning about its local z.
             if joint.shortname() not in ("JointModelRZ", "JointModelRUBZ"):
-                raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: joint {name} is {joint.shortname()}, expected a z revolute")
+                raise PlanningError(PlanningReason.BAD_INPUT, f"URDF {self.description.urdf_path}: joint {name} is {joint.shortname()}, expected a z revolute")
             self._joint_ids.append(jid)
             self._continuous[i] = joint.shortname() == "JointModelRUBZ"
         if self._joint_ids != list(range(1, 7)):
-            raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: arm joints are not the model's serial chain 1..6")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"URDF {self.description.urdf_path}: arm joints are not the model's serial chain 1..6")
         self._idx_q = np.array([self.model.joints[j].idx_q for j in self._joint_ids])
         recipe: list = [None] * self.model.nq
         for i, idx in enumerate(self._idx_q):
@@ -138,7 +138,7 @@ class ArmKinematics:
         for k in (1, 2):
             tip_link = f"j2s6s200_link_finger_tip_{k}"
             if not self.model.existFrame(tip_link):
-                raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: finger link {tip_link} not found")
+                raise PlanningError(PlanningReason.BAD_INPUT, f"URDF {self.description.urdf_path}: finger link {tip_link} not found")
             tip_id = self.model.getFrameId(tip_link)
             tip = self.model.frames[tip_id]
             placement = tip.placement * pin.SE3(np.eye(3), FINGERTIP_IN_DISTAL_LINK)
@@ -173,13 +173,13 @@ class ArmKinematics:
         for i, name in enumerate(self.joint_names):
             limit = by_name[name].find("limit")
             if limit is None:
-                raise PlanningError("bad_input", f"URDF {self.description.urdf_path}: joint {name} has no <limit>")
+                raise PlanningError(PlanningReason.BAD_INPUT, f"URDF {self.description.urdf_path}: joint {name} has no <limit>")
             lower[i], upper[i] = float(limit.get("lower")), float(limit.get("upper"))
         return JointLimits(lower=lower, upper=upper, velocity=np.array(self.description.max_velocity, dtype=float))
 
     def _check_home(self) -> None:
         if np.any(self.home < self.limits.lower) or np.any(self.home > self.limits.upper):
-            raise PlanningError("joint_limits", f"jaco2.toml [robot] home {self.home.tolist()} is outside the joint limits: fix the config")
+            raise PlanningError(PlanningReason.JOINT_LIMITS, f"jaco2.toml [robot] home {self.home.tolist()} is outside the joint limits: fix the config")
 
     def _make_restart_seeds(self) -> np.ndarray:
         """Home first, then deterministic random configurations inside the limits (continuous joints in [-pi, pi])."""
@@ -232,7 +232,7 @@ class ArmKinematics:
     def frame_pose(self, q: np.ndarray, frame: str) -> np.ndarray:
         """4x4 pose in the base frame of any model frame (link, joint, ``tcp``, ``fingertip_k``)."""
         if not self.model.existFrame(frame):
-            raise PlanningError("bad_input", f"frame {frame!r} is not in the robot model")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"frame {frame!r} is not in the robot model")
         with self._lock:
             pin.forwardKinematics(self.model, self.data, self.pin_q(q))
             return pin.updateFramePlacement(self.model, self.data, self.model.getFrameId(frame)).homogeneous
@@ -250,7 +250,7 @@ class ArmKinematics:
         groups: dict[int, list[tuple[int, np.ndarray]]] = {}
         for k, name in enumerate(frames):
             if not self.model.existFrame(name):
-                raise PlanningError("bad_input", f"frame {name!r} is not in the robot model")
+                raise PlanningError(PlanningReason.BAD_INPUT, f"frame {name!r} is not in the robot model")
             f = self.model.frames[self.model.getFrameId(name)]
             groups.setdefault(f.parentJoint, []).append((k, f.placement.homogeneous[:, 3]))
         c, s = np.cos(qs), np.sin(qs)
@@ -318,10 +318,10 @@ class ArmKinematics:
         T = np.asarray(T_base_tcp_target, dtype=float)
         q_seed = np.asarray(q_seed, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)) or q_seed.shape != (6,) or not np.all(np.isfinite(q_seed)):
-            raise PlanningError("bad_input", f"ik: expected a finite 4x4 pose and 6 seed angles, got shapes {T.shape} and {q_seed.shape}")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"ik: expected a finite 4x4 pose and 6 seed angles, got shapes {T.shape} and {q_seed.shape}")
         distance = float(np.linalg.norm(T[:3, 3] - self._shoulder))
         if distance > self.reach:
-            return IKResult(False, q_seed.copy(), "unreachable", 0, distance - self.reach)
+            return IKResult(False, q_seed.copy(), PlanningReason.UNREACHABLE, 0, distance - self.reach)
         target = pin.SE3(T)
         total = 0
         best = (np.inf, q_seed.copy())
@@ -329,15 +329,15 @@ class ArmKinematics:
             ok, theta, its, err = self._solve(target, seed, clip=True)
             total += its
             if ok:
-                return IKResult(True, self.unwrap(theta, q_seed), "", total, err)
+                return IKResult(True, self.unwrap(theta, q_seed), None, total, err)
             if err < best[0]:
                 best = (err, theta)
         # Explain the failure: would the solver converge if the limits did not bind?
         ok, theta, its, err = self._solve(target, q_seed, clip=False)
         total += its
         if ok:
-            return IKResult(False, self.unwrap(theta, q_seed), "joint_limits", total, best[0])
-        return IKResult(False, self.unwrap(best[1], q_seed), "no_convergence", total, best[0])
+            return IKResult(False, self.unwrap(theta, q_seed), PlanningReason.JOINT_LIMITS, total, best[0])
+        return IKResult(False, self.unwrap(best[1], q_seed), PlanningReason.NO_CONVERGENCE, total, best[0])
 
     def ik_near(self, T_base_tcp_target: np.ndarray, q_seed: np.ndarray) -> IKResult:
         """IK from ``q_seed`` alone, no restarts: for dense knots along a path, where a restart could jump to another branch."""
@@ -347,9 +347,9 @@ class ArmKinematics:
         if ok:
             # Small steps from a near seed stay on the seed's turn: unwrap only when a joint left its range.
             inside = all(lo <= theta[i] <= hi for i, lo, hi in self._continuous_ranges)
-            return IKResult(True, theta if inside else self.unwrap(theta, q_seed), "", its, err)
+            return IKResult(True, theta if inside else self.unwrap(theta, q_seed), None, its, err)
         free, _, more, _ = self._solve(target, q_seed, clip=False)
-        return IKResult(False, self.unwrap(theta, q_seed), "joint_limits" if free else "no_convergence", its + more, err)
+        return IKResult(False, self.unwrap(theta, q_seed), PlanningReason.JOINT_LIMITS if free else PlanningReason.NO_CONVERGENCE, its + more, err)
 
     def ik_grasp(self, T_base_grasp: np.ndarray, q_seed: np.ndarray) -> tuple[IKResult, np.ndarray]:
         """IK for a grasp pose trying it and its closing-axis twin (yaw + pi), the one nearer the current wrist first.

@@ -27,7 +27,7 @@ import numpy as np
 
 from hardware.robot_description import load_description
 from hardware.types import JointTrajectory
-from motion.errors import PlanningError
+from motion.errors import PlanningError, PlanningReason
 from motion.kinematics import ArmKinematics
 from motion.trajectory import MotionLimits, PathLimits, joint_space_trajectory, path_trajectory
 
@@ -123,7 +123,7 @@ class MotionConfig:
 
     @classmethod
     def from_config(cls, cfg: dict) -> MotionConfig:
-        """Build from the parsed jaco2.toml; a missing or bad key raises PlanningError("bad_config")."""
+        """Build from the parsed jaco2.toml; a missing or bad key raises PlanningError(PlanningReason.BAD_CONFIG)."""
         try:
             m, robot = cfg["motion"], cfg["robot"]
             place = m.get("place") or cfg["workcell"]["drop_zone"]
@@ -149,14 +149,14 @@ class MotionConfig:
                 camera=dict(cfg.get("camera", {})),
             )
         except (KeyError, TypeError, ValueError) as exc:
-            raise PlanningError("bad_config", f"jaco2.toml [motion]/[robot]: missing or malformed entry ({exc!r}); see hardware/jaco2.toml") from exc
+            raise PlanningError(PlanningReason.BAD_CONFIG, f"jaco2.toml [motion]/[robot]: missing or malformed entry ({exc!r}); see hardware/jaco2.toml") from exc
         if out.observe.shape != (6,) or out.place.shape != (3,):
-            raise PlanningError("bad_config", "jaco2.toml [motion]: observe needs 6 joint angles and place 3 coordinates (or empty)")
+            raise PlanningError(PlanningReason.BAD_CONFIG, "jaco2.toml [motion]: observe needs 6 joint angles and place 3 coordinates (or empty)")
         positive = ("pre_grasp_distance", "lift_height", "retreat_distance", "sample_period", "line_step",
                     "line_speed", "line_acceleration", "line_jerk", "line_max_joint_step")
         for name in positive:
             if not getattr(out, name) > 0.0:
-                raise PlanningError("bad_config", f"jaco2.toml [motion] {name} = {getattr(out, name)} must be positive")
+                raise PlanningError(PlanningReason.BAD_CONFIG, f"jaco2.toml [motion] {name} = {getattr(out, name)} must be positive")
         return out
 
 
@@ -217,36 +217,36 @@ class PickAndPlacePlanner:
         self.home = kin.home.copy()
         self.observe = self.config.observe.copy()
         if not kin.within_limits(self.observe):
-            raise PlanningError("bad_config", f"jaco2.toml [motion] observe {self.observe.tolist()} is outside the joint limits")
+            raise PlanningError(PlanningReason.BAD_CONFIG, f"jaco2.toml [motion] observe {self.observe.tolist()} is outside the joint limits")
         if self.config.camera:
             seen = camera_view_intrusions(kin, self.config.camera, self.observe, self.config.link_radius)
             if seen:
-                raise PlanningError("bad_config", f"jaco2.toml [motion] observe pose puts {', '.join(seen)} in the camera's view: choose another pose")
+                raise PlanningError(PlanningReason.BAD_CONFIG, f"jaco2.toml [motion] observe pose puts {', '.join(seen)} in the camera's view: choose another pose")
 
     # ------------------------------------------------------------------ inputs
     def _joints(self, q: np.ndarray, what: str) -> np.ndarray:
         q = np.asarray(q, dtype=float)
         if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise PlanningError("bad_input", f"{what}: expected 6 finite joint angles (rad) in arm_joints order, got {np.shape(q)}")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"{what}: expected 6 finite joint angles (rad) in arm_joints order, got {np.shape(q)}")
         if not self.kinematics.within_limits(q, tolerance=1e-6):
-            raise PlanningError("joint_limits", f"{what} {np.round(q, 4).tolist()} is outside the joint limits")
+            raise PlanningError(PlanningReason.JOINT_LIMITS, f"{what} {np.round(q, 4).tolist()} is outside the joint limits")
         return q
 
     @staticmethod
     def _pose(T: np.ndarray, what: str) -> np.ndarray:
         T = np.asarray(T, dtype=float)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
-            raise PlanningError("bad_input", f"{what}: expected a finite 4x4 pose, got shape {T.shape}")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"{what}: expected a finite 4x4 pose, got shape {T.shape}")
         R = T[:3, :3]
         if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0.0:
-            raise PlanningError("bad_input", f"{what}: the rotation part is not a proper rotation matrix")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"{what}: the rotation part is not a proper rotation matrix")
         return T
 
     def _check_tcp_height(self, T_base_grasp: np.ndarray, what: str) -> None:
         z = float(T_base_grasp[2, 3])
         if z < self.config.clearance_margin:
             raise PlanningError(
-                "table_clearance",
+                PlanningReason.TABLE_CLEARANCE,
                 f"{what} puts the TCP (where the fingertips close) at z = {z:.3f} m, below the table top + "
                 f"{self.config.clearance_margin:.3f} m clearance: raise the grasp",
             )
@@ -268,14 +268,14 @@ class PickAndPlacePlanner:
             outside = (q < limits.lower - 1e-9) | (q > limits.upper + 1e-9)
             if outside.any():
                 i, j = np.argwhere(outside)[0]
-                raise PlanningError("joint_limits", f"{what}: {self.joint_names[j]} reaches {q[i, j]:.4f} rad at t = {t[i]:.2f} s, outside [{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]")
+                raise PlanningError(PlanningReason.JOINT_LIMITS, f"{what}: {self.joint_names[j]} reaches {q[i, j]:.4f} rad at t = {t[i]:.2f} s, outside [{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]")
             v = trajectory.velocities
             fast = np.abs(v) > vmax if v is not None else np.zeros_like(q, dtype=bool)
             # The arm interpolates linearly between samples: the chords must respect the limits too.
             chords = np.abs(np.diff(q, axis=0)) > vmax * (1.0 + 1e-3) * np.diff(t)[:, None]
             if fast.any() or chords.any():
                 i, j = np.argwhere(fast)[0] if fast.any() else np.argwhere(chords)[0]
-                raise PlanningError("velocity_limits", f"{what}: {self.joint_names[j]} exceeds {self.limits.velocity[j]:.3f} rad/s at t = {t[i]:.2f} s")
+                raise PlanningError(PlanningReason.VELOCITY_LIMITS, f"{what}: {self.joint_names[j]} exceeds {self.limits.velocity[j]:.3f} rad/s at t = {t[i]:.2f} s")
         heights = self.kinematics.frame_positions(np.vstack([traj.positions for _, traj, _ in items]), CHECK_FRAMES)[:, :, 2]
         start = 0
         for what, trajectory, floor in items:
@@ -285,7 +285,7 @@ class PickAndPlacePlanner:
             low = h < required - 1e-9
             if low.any():
                 i, k = np.argwhere(low)[0]
-                raise PlanningError("table_clearance", f"{what}: {CHECK_FRAMES[k]} comes to z = {h[i, k]:.3f} m at t = {trajectory.times[i]:.2f} s, closer to the table than {required[k]:.3f} m")
+                raise PlanningError(PlanningReason.TABLE_CLEARANCE, f"{what}: {CHECK_FRAMES[k]} comes to z = {h[i, k]:.3f} m at t = {trajectory.times[i]:.2f} s, closer to the table than {required[k]:.3f} m")
 
     def _recovery_floor(self, q_start: np.ndarray) -> np.ndarray:
         """A recovery starting closer to the table than the margin may not go any lower than it started."""
@@ -311,7 +311,7 @@ class PickAndPlacePlanner:
                 raise PlanningError(result.reason, f"{what}: no IK solution {s[i]:.3f} m along the straight line ({result.reason})")
             jump = float(np.max(np.abs(result.q - knots[i - 1])))
             if jump > self.config.line_max_joint_step:
-                raise PlanningError("path_deviation", f"{what}: the joints jump {jump:.2f} rad between line knots {s[i]:.3f} m along (a singularity or branch change)")
+                raise PlanningError(PlanningReason.PATH_DEVIATION, f"{what}: the joints jump {jump:.2f} rad between line knots {s[i]:.3f} m along (a singularity or branch change)")
             knots[i] = result.q
         return knots, s
 
@@ -327,8 +327,8 @@ class PickAndPlacePlanner:
         if not result.success:
             p = np.round(T_base_grasp[:3, 3], 3).tolist()
             hint = {
-                "unreachable": "it is beyond the arm's reach",
-                "joint_limits": "the arm reaches it only outside its joint limits",
+                PlanningReason.UNREACHABLE: "it is beyond the arm's reach",
+                PlanningReason.JOINT_LIMITS: "the arm reaches it only outside its joint limits",
             }.get(result.reason, "inverse kinematics did not converge from any seed")
             raise PlanningError(result.reason, f"{what} at {p} m: {hint}")
         return result.q, T
@@ -345,7 +345,7 @@ class PickAndPlacePlanner:
         q_start = self._joints(q_start, "plan: q_start")
         T_grasp = self._pose(T_base_grasp, "plan: T_base_grasp")
         if not np.isfinite(opening) or not 0.0 < opening <= cfg.max_opening + 1e-9:
-            raise PlanningError("bad_input", f"plan: opening {opening} m must be in (0, {cfg.max_opening}] (the gripper's maximum opening)")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"plan: opening {opening} m must be in (0, {cfg.max_opening}] (the gripper's maximum opening)")
         self._check_tcp_height(T_grasp, "grasp pose")
         if place is None:
             place = cfg.place
@@ -402,7 +402,7 @@ class PickAndPlacePlanner:
         q_start = self._joints(q_start, "retreat: q_start")
         distance = self.config.retreat_distance if distance is None else float(distance)
         if not np.isfinite(distance) or distance <= 0.0:
-            raise PlanningError("bad_input", f"retreat: distance {distance} m must be positive")
+            raise PlanningError(PlanningReason.BAD_INPUT, f"retreat: distance {distance} m must be positive")
         traj = self._line(q_start, np.array([0.0, 0.0, 1.0]), distance, "retreat")
         self.check_trajectory(traj, "retreat", floor=self._recovery_floor(q_start))
         return traj

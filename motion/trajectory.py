@@ -24,7 +24,7 @@ import numpy as np
 import ruckig
 
 from hardware.types import JointTrajectory
-from motion.errors import PlanningError
+from motion.errors import PlanningError, PlanningReason
 
 
 @dataclass(frozen=True)
@@ -72,7 +72,7 @@ def ruckig_segment(
     traj = ruckig.Trajectory(dofs)
     result = ruckig.Ruckig(dofs).calculate(inp, traj)
     if result not in _RESULTS_OK:
-        raise PlanningError("trajectory_failed", f"Ruckig could not plan from {np.round(q_start, 4).tolist()} to {np.round(q_goal, 4).tolist()}: {result}")
+        raise PlanningError(PlanningReason.TRAJECTORY_FAILED, f"Ruckig could not plan from {np.round(q_start, 4).tolist()} to {np.round(q_goal, 4).tolist()}: {result}")
     return traj
 
 

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 
 HUE_BINS = 30  # 6 degrees each: brown (25 deg) and orange (28 deg) share bins, so saturation must tell them apart
 SATURATION_BINS = 8
@@ -24,9 +24,9 @@ def colour_signature(frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
     """The normalised (HUE_BINS x SATURATION_BINS) hue-saturation histogram of ``frame.rgb`` inside ``mask``."""
     mask = np.asarray(mask, dtype=bool)
     if mask.shape != frame.rgb.shape[:2]:
-        raise PerceptionError("bad_mask", f"mask of shape {mask.shape} does not match the {frame.rgb.shape[:2]} image")
+        raise PerceptionError(PerceptionReason.BAD_MASK, f"mask of shape {mask.shape} does not match the {frame.rgb.shape[:2]} image")
     if not mask.any():
-        raise PerceptionError("bad_mask", "an empty mask has no colour")
+        raise PerceptionError(PerceptionReason.BAD_MASK, "an empty mask has no colour")
     hsv = _hsv(frame)
     histogram = cv2.calcHist([hsv], [0, 1], mask.astype(np.uint8), [HUE_BINS, SATURATION_BINS], [0, 180, 0, 256])
     return histogram / histogram.sum()

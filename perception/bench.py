@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hardware.types import RGBDFrame
+from perception.errors import PerceptionReason
 
 STEPS = ("preprocess", "network", "postprocess", "detection", "segmentation", "selection", "correction", "lift")
 MODES = ("click", "category")
@@ -136,14 +137,14 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     from perception.selection import select_grasps
 
     if mode not in (None, *MODES):
-        raise PerceptionError("bad_parameters", f"bench mode {mode!r}: use click, category or None")
+        raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench mode {mode!r}: use click, category or None")
     if source not in ("auto", "sim", "synthetic"):
-        raise PerceptionError("bad_parameters", f"bench source {source!r}: use auto, sim or synthetic")
+        raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench source {source!r}: use auto, sim or synthetic")
     try:
         net = GraspNetwork.load(weights, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = net.source
     except PerceptionError as exc:
-        if exc.reason != "missing_weights":
+        if exc.reason != PerceptionReason.MISSING_WEIGHTS:
             raise
         net = GraspNetwork.untrained(16, seed=seed, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = f"random init, latency only: {exc}"
@@ -156,7 +157,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     scenes = None if source == "synthetic" else _sim_frames(frames, seed)
     if scenes is None:
         if source == "sim":
-            raise PerceptionError("no_simulation", "hardware.sim is not available: use source='synthetic'")
+            raise PerceptionError(PerceptionReason.NO_SIMULATION, "hardware.sim is not available: use source='synthetic'")
         scenes = []
         for i in range(frames):
             frame, mask = synthetic_box_scene(seed + i)

@@ -51,6 +51,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from perception.errors import PerceptionReason
 from perception.metric import angle_difference
 from perception.postprocess import wrap_angle
 from perception.types import Grasp2D, TargetMask
@@ -85,15 +86,15 @@ class CorrectionParams:
 class CorrectionResult:
     """The grasp to use, whether Algorithm 1 changed it, and why.
 
-    reason: "corrected" (centre, angle and width from the mask), "angle_kept"
-    (centre and width corrected, the rectangle's angle was beyond the threshold), or why the raw
-    grasp is returned: "empty_crop", "sliver", "centroid_in_hole", "axis_misses_hull", "bad_mask",
-    "bad_grasp".
+    reason: ``corrected`` (centre, angle and width from the mask), ``angle_kept`` (centre and width
+    corrected, the rectangle's angle was beyond the threshold), or why the raw grasp is returned
+    (``empty_crop``, ``sliver``, ``centroid_in_hole``, ``axis_misses_hull``, ``bad_mask``, ``bad_grasp``);
+    see PerceptionReason.
     """
 
     grasp: Grasp2D
     corrected: bool
-    reason: str
+    reason: PerceptionReason
     raw: Grasp2D
     width_clipped: bool = False
     crop_touches_border: bool = False
@@ -133,22 +134,22 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
                   params: CorrectionParams = CorrectionParams()) -> CorrectionResult:
     """Algorithm 1: the grasp re-centred, re-aligned and re-sized on the target mask (never raises)."""
 
-    def raw(reason: str) -> CorrectionResult:
+    def raw(reason: PerceptionReason) -> CorrectionResult:
         return CorrectionResult(grasp, False, reason, grasp)
 
     values = (*grasp.center, grasp.angle, grasp.width)
     if not all(math.isfinite(float(x)) for x in values) or grasp.width < 0:
-        return raw("bad_grasp")
+        return raw(PerceptionReason.BAD_GRASP)
     m = np.asarray(mask.mask if isinstance(mask, TargetMask) else mask)
     if m.ndim != 2 or m.size == 0:
-        return raw("bad_mask")
+        return raw(PerceptionReason.BAD_MASK)
 
     polygon = _crop_polygon(grasp, params)
     h, w = m.shape
     u0, v0 = (max(0, int(math.floor(x)) - 1) for x in polygon.min(axis=0))
     u1, v1 = min(w, int(math.ceil(polygon[:, 0].max())) + 2), min(h, int(math.ceil(polygon[:, 1].max())) + 2)
     if u0 >= u1 or v0 >= v1:
-        return raw("empty_crop")
+        return raw(PerceptionReason.EMPTY_CROP)
     region = np.zeros((v1 - v0, u1 - u0), dtype=np.uint8)
     shift = 4  # sub-pixel corners for fillConvexPoly
     corners = np.round((polygon - [u0, v0]) * (1 << shift)).astype(np.int32)
@@ -156,22 +157,22 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     crop = (region.astype(bool) & m[v0:v1, u0:u1].astype(bool)).astype(np.uint8)
     area = int(crop.sum())
     if area == 0:
-        return raw("empty_crop")
+        return raw(PerceptionReason.EMPTY_CROP)
     if area < params.min_area_px:
-        return raw("sliver")
+        return raw(PerceptionReason.SLIVER)
 
     moments = cv2.moments(crop, binaryImage=True)
     centre = np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
     ci, cj = int(round(centre[1])), int(round(centre[0]))
     if not crop[min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)]:
-        return raw("centroid_in_hole")
+        return raw(PerceptionReason.CENTROID_IN_HOLE)
 
     contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     points = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)
     hull = cv2.convexHull(points).reshape(-1, 2).astype(np.float64)
     box = cv2.minAreaRect(hull.astype(np.float32))
     if len(hull) < 3 or min(box[1]) < 1.0:
-        return raw("sliver")
+        return raw(PerceptionReason.SLIVER)
     corners_box = cv2.boxPoints(box)
     side = corners_box[1] - corners_box[0]
     first_axis = math.atan2(float(side[1]), float(side[0]))
@@ -183,7 +184,7 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     direction = np.array([math.cos(angle), math.sin(angle)])
     chord = _chord(hull, centre, direction)
     if chord is None or chord[1] - chord[0] <= 0:
-        return raw("axis_misses_hull")
+        return raw(PerceptionReason.AXIS_MISSES_HULL)
     width = chord[1] - chord[0] + PIXEL_EXTENT_PX + params.margin_px
     width_clipped = bool(width > params.max_width_px)
     width = min(width, params.max_width_px)
@@ -191,6 +192,6 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     inner = cv2.erode(region, np.ones((3, 3), np.uint8), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     touches = bool((crop & (1 - inner)).any())
     corrected = Grasp2D((float(centre[0] + u0), float(centre[1] + v0)), float(angle), float(width), grasp.quality)
-    return CorrectionResult(corrected, True, "angle_kept" if angle_kept else "corrected", grasp,
+    return CorrectionResult(corrected, True, PerceptionReason.ANGLE_KEPT if angle_kept else PerceptionReason.CORRECTED, grasp,
                             width_clipped=width_clipped, crop_touches_border=touches)
 

@@ -34,7 +34,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.metric import GraspRectangle
 
 CORNELL_SHAPE = (480, 640)
@@ -56,7 +56,7 @@ class GraspSample:
 
 
 def _bad(path: Path, line_no: int, what: str) -> PerceptionError:
-    return PerceptionError("bad_dataset", f"{path}:{line_no}: {what}")
+    return PerceptionError(PerceptionReason.BAD_DATASET, f"{path}:{line_no}: {what}")
 
 
 def read_cornell_rectangles(path: str | Path) -> list[GraspRectangle]:
@@ -128,10 +128,10 @@ def read_cornell_point_cloud_depth(path: str | Path, shape: tuple[int, int] = CO
 
 def _read_image(path: Path, flags: int) -> np.ndarray:
     if not path.is_file():
-        raise PerceptionError("bad_dataset", f"{path} is missing: every grasp file needs its image files beside it")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{path} is missing: every grasp file needs its image files beside it")
     image = cv2.imread(str(path), flags)
     if image is None:
-        raise PerceptionError("bad_dataset", f"{path} is not a readable image")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{path} is not a readable image")
     return image
 
 
@@ -142,7 +142,7 @@ def _read_rgb(path: Path) -> np.ndarray:
 def _read_depth_tiff(path: Path) -> np.ndarray:
     depth = _read_image(path, cv2.IMREAD_UNCHANGED)
     if depth.ndim != 2:
-        raise PerceptionError("bad_dataset", f"{path} is not a single-channel depth image")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{path} is not a single-channel depth image")
     return depth.astype(np.float32)
 
 
@@ -155,10 +155,10 @@ class GraspDataset(ABC):
     def __init__(self, root: str | Path):
         self.root = Path(root)
         if not self.root.is_dir():
-            raise PerceptionError("bad_dataset", f"{self.root} is not a folder: pass the {self.kind} dataset root")
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{self.root} is not a folder: pass the {self.kind} dataset root")
         self.grasp_files = sorted(self._find())
         if not self.grasp_files:
-            raise PerceptionError("bad_dataset", f"{self.root} holds no {self.kind} files ({self.pattern}): "
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{self.root} holds no {self.kind} files ({self.pattern}): "
                                                  f"pass the folder of the {self.kind} dataset")
 
     def _find(self):
@@ -200,13 +200,13 @@ class CornellDataset(GraspDataset):
             self._objects = self._read_object_ids()
         name = self.name(i)
         if name not in self._objects:
-            raise PerceptionError("bad_dataset", f"{self.root / 'object_ids.txt'} names no object for {name}")
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{self.root / 'object_ids.txt'} names no object for {name}")
         return self._objects[name]
 
     def _read_object_ids(self) -> dict[str, str]:
         path = self.root / "object_ids.txt"
         if not path.is_file():
-            raise PerceptionError("bad_dataset", f"Cornell files name no object: an object-wise split needs {path} "
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"Cornell files name no object: an object-wise split needs {path} "
                                                  "with one 'pcdXXXX OBJECT' line per image (or use --split image)")
         ids = {}
         for line_no, line in enumerate(path.read_text().splitlines(), start=1):
@@ -228,9 +228,9 @@ class CornellDataset(GraspDataset):
         elif cloud.is_file():
             depth = read_cornell_point_cloud_depth(cloud, rgb.shape[:2])
         else:
-            raise PerceptionError("bad_dataset", f"{prefix}: no depth ({tiff.name} or {cloud.name}) beside {prefix.name}cpos.txt")
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{prefix}: no depth ({tiff.name} or {cloud.name}) beside {prefix.name}cpos.txt")
         if depth.shape != rgb.shape[:2]:
-            raise PerceptionError("bad_dataset", f"{prefix}: depth {depth.shape} and RGB {rgb.shape[:2]} differ in size")
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{prefix}: depth {depth.shape} and RGB {rgb.shape[:2]} differ in size")
         object_id = self.object_id(i) if (self.root / "object_ids.txt").is_file() else prefix.name
         return GraspSample(prefix.name, object_id, rgb, depth, read_cornell_rectangles(self.grasp_files[i]), None)
 
@@ -255,7 +255,7 @@ class JacquardDataset(GraspDataset):
         depth = _read_depth_tiff(Path(prefix + "perfect_depth.tiff"))
         mask = _read_image(Path(prefix + "mask.png"), cv2.IMREAD_GRAYSCALE) > 0
         if depth.shape != rgb.shape[:2] or mask.shape != rgb.shape[:2]:
-            raise PerceptionError("bad_dataset", f"{prefix}*: RGB {rgb.shape[:2]}, depth {depth.shape} and mask "
+            raise PerceptionError(PerceptionReason.BAD_DATASET, f"{prefix}*: RGB {rgb.shape[:2]}, depth {depth.shape} and mask "
                                                  f"{mask.shape} differ in size")
         return GraspSample(self.name(i), self.object_id(i), rgb, depth, read_jacquard_grasps(self.grasp_files[i]), mask)
 
@@ -268,7 +268,7 @@ def open_dataset(spec: str) -> GraspDataset:
     """A dataset from "cornell:PATH" or "jacquard:PATH"."""
     match = _SPEC.match(spec or "")
     if not match or match["kind"].lower() not in _READERS:
-        raise PerceptionError("bad_dataset", f"dataset {spec!r}: use cornell:PATH or jacquard:PATH")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"dataset {spec!r}: use cornell:PATH or jacquard:PATH")
     return _READERS[match["kind"].lower()](Path(match["path"]).expanduser())
 
 
@@ -276,7 +276,7 @@ def split_indices(dataset: GraspDataset, mode: str = "image", test_fraction: flo
                   seed: int = DEFAULT_SPLIT_SEED) -> tuple[list[int], list[int]]:
     """(train, test) sample indices: image-wise or object-wise, seeded, at least one test sample."""
     if mode not in SPLITS:
-        raise PerceptionError("bad_split", f"split {mode!r}: use one of {', '.join(SPLITS)}")
+        raise PerceptionError(PerceptionReason.BAD_SPLIT, f"split {mode!r}: use one of {', '.join(SPLITS)}")
     rng = np.random.default_rng(seed)
     n = len(dataset)
     if mode == "image":

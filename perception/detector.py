@@ -32,7 +32,7 @@ import torch
 from torch import nn
 
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 
 # The paper's ten object categories (same order as hardware.sim.CATEGORIES; the
 # detector's class index is the position in this tuple).
@@ -344,21 +344,21 @@ def load_network(path: Path) -> tuple[DetectorNet, dict]:
     path = Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file():
-        raise PerceptionError("missing_weights", f"detector weights {path} not found; train them with `executive train-detector` or pass an existing file")
+        raise PerceptionError(PerceptionReason.MISSING_WEIGHTS, f"detector weights {path} not found; train them with `executive train-detector` or pass an existing file")
     if not meta_path.is_file():
-        raise PerceptionError("missing_weights", f"detector metadata {meta_path} not found next to {path.name}; it is written together with the weights")
+        raise PerceptionError(PerceptionReason.MISSING_WEIGHTS, f"detector metadata {meta_path} not found next to {path.name}; it is written together with the weights")
     try:
         metadata = json.loads(meta_path.read_text())
         state = torch.load(path, map_location="cpu", weights_only=True)
     except (OSError, ValueError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
-        raise PerceptionError("bad_weights", f"detector weights {path} could not be read ({type(exc).__name__}); re-create the file") from exc
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"detector weights {path} could not be read ({type(exc).__name__}); re-create the file") from exc
     if not isinstance(state, dict) or state.get("format") != WEIGHTS_FORMAT or metadata.get("format") != WEIGHTS_FORMAT:
-        raise PerceptionError("bad_weights", f"{path} is not a {WEIGHTS_FORMAT} detector file; re-create it with `executive train-detector`")
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} is not a {WEIGHTS_FORMAT} detector file; re-create it with `executive train-detector`")
     missing = [key for key in ("classes", "input_size") if key not in metadata]
     if missing:
-        raise PerceptionError("bad_weights", f"{meta_path} lacks {', '.join(missing)}; it is written together with the weights")
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{meta_path} lacks {', '.join(missing)}; it is written together with the weights")
     if list(state["classes"]) != list(metadata["classes"]):
-        raise PerceptionError("bad_weights", f"{path} and {meta_path.name} list different classes; they do not belong together")
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} and {meta_path.name} list different classes; they do not belong together")
     arch = metadata.get("architecture", {})
     config = DetectorConfig(
         widths=tuple(arch.get("widths", DetectorConfig.widths)),
@@ -371,7 +371,7 @@ def load_network(path: Path) -> tuple[DetectorNet, dict]:
     try:
         model.load_state_dict(state["state_dict"])
     except RuntimeError as exc:
-        raise PerceptionError("bad_weights", f"detector weights {path} do not match the detector network ({str(exc).splitlines()[0]})") from exc
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"detector weights {path} do not match the detector network ({str(exc).splitlines()[0]})") from exc
     model.eval()
     return model, metadata
 
@@ -408,7 +408,7 @@ class Detector:
         model, metadata = load_network(path)
         unknown = [c for c in metadata["classes"] if c not in CATEGORIES]
         if unknown:
-            raise PerceptionError("bad_weights", f"{path.with_suffix('.json')} names classes {unknown} that are not detector categories")
+            raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path.with_suffix('.json')} names classes {unknown} that are not detector categories")
         return cls(
             model,
             tuple(metadata["classes"]),
@@ -471,7 +471,7 @@ class Detector:
             found = find_category(self._detections(self._in_image(boxes, scale, rgb), scores, class_ids), category)
         except PerceptionError as exc:
             name = category.strip().lower()
-            if exc.reason != "target_not_found" or name not in self.classes:
+            if exc.reason != PerceptionReason.TARGET_NOT_FOUND or name not in self.classes:
                 raise
             boxes, scores, _ = decode(cell_boxes, probabilities[:, [self.classes.index(name)]], self.search_threshold,
                                       self.iou_threshold)
@@ -491,7 +491,7 @@ class Detector:
 def _rgb_of(frame: RGBDFrame) -> np.ndarray:
     rgb = np.asarray(frame.rgb)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise PerceptionError("bad_frame", f"detector input must be an HxWx3 uint8 RGB image, got {rgb.dtype} array of shape {rgb.shape}")
+        raise PerceptionError(PerceptionReason.BAD_FRAME, f"detector input must be an HxWx3 uint8 RGB image, got {rgb.dtype} array of shape {rgb.shape}")
     return rgb
 
 
@@ -499,9 +499,9 @@ def find_category(detections: list[Detection], category: str) -> Detection:
     """The highest-confidence detection of ``category`` (the paper's box prompt for category mode)."""
     name = category.strip().lower()
     if name not in CATEGORIES:
-        raise PerceptionError("unknown_category", f"unknown category {category!r}; known categories: {', '.join(CATEGORIES)}")
+        raise PerceptionError(PerceptionReason.UNKNOWN_CATEGORY, f"unknown category {category!r}; known categories: {', '.join(CATEGORIES)}")
     matches = [d for d in detections if d.category == name]
     if not matches:
         seen = sorted({d.category for d in detections})
-        raise PerceptionError("target_not_found", f"no {name} detected in the image (detected: {', '.join(seen) if seen else 'nothing'})")
+        raise PerceptionError(PerceptionReason.TARGET_NOT_FOUND, f"no {name} detected in the image (detected: {', '.join(seen) if seen else 'nothing'})")
     return max(matches, key=lambda d: d.confidence)

@@ -47,7 +47,7 @@ from perception.detector import (
     to_tensor,
 )
 from perception.detector_data import DATA_FORMAT
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
 
@@ -76,19 +76,19 @@ def load_dataset(folder: str | Path, input_size: tuple[int, int]) -> DetectionDa
     folder = Path(folder)
     index = folder / "dataset.json"
     if not index.is_file():
-        raise PerceptionError("missing_data", f"{index} not found; render the data set with `executive train-detector --generate N --data {folder}`")
+        raise PerceptionError(PerceptionReason.MISSING_DATA, f"{index} not found; render the data set with `executive train-detector --generate N --data {folder}`")
     info = json.loads(index.read_text())
     if info.get("format") != DATA_FORMAT:
-        raise PerceptionError("bad_data", f"{index} is not a {DATA_FORMAT} index; re-render the data set")
+        raise PerceptionError(PerceptionReason.BAD_DATA, f"{index} is not a {DATA_FORMAT} index; re-render the data set")
     classes = tuple(info["classes"])
     if classes != CATEGORIES:
-        raise PerceptionError("bad_data", f"{index} lists classes {classes}, the detector expects {CATEGORIES}")
+        raise PerceptionError(PerceptionReason.BAD_DATA, f"{index} lists classes {classes}, the detector expects {CATEGORIES}")
     images, boxes, labels = [], [], []
     for entry in info["images"]:
         path = folder / entry["file"]
         bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if bgr is None:
-            raise PerceptionError("bad_data", f"image {path} listed in {index} could not be read")
+            raise PerceptionError(PerceptionReason.BAD_DATA, f"image {path} listed in {index} could not be read")
         boxed, scale = letterbox(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), input_size)
         images.append(boxed)
         boxes.append(np.asarray(entry["boxes"], dtype=np.float32).reshape(-1, 4) * scale)
@@ -107,7 +107,7 @@ def combine_datasets(sets: list[DetectionData]) -> DetectionData:
     splits: dict[str, list[int]] = {}
     for data in sets:
         if data.classes != first.classes or data.input_size != first.input_size:
-            raise PerceptionError("bad_data", "data sets with different classes or input sizes cannot be combined")
+            raise PerceptionError(PerceptionReason.BAD_DATA, "data sets with different classes or input sizes cannot be combined")
         offset = len(images)
         images += data.images
         boxes += data.boxes
@@ -395,7 +395,7 @@ def train(
         p.requires_grad_(True)
     train_ids = data.subset("train")
     if not train_ids:
-        raise PerceptionError("bad_data", "the data set has no training images")
+        raise PerceptionError(PerceptionReason.BAD_DATA, "the data set has no training images")
     steps_per_epoch = math.ceil(len(train_ids) / config.batch_size)
     total_steps = steps_per_epoch * config.epochs
     warmup_steps = max(1, int(config.warmup_epochs * steps_per_epoch))

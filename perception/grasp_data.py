@@ -45,7 +45,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp
 from perception.types import Grasp2D
 
@@ -118,7 +118,7 @@ def pixel_ray_depth_at_height(u: float, v: float, height: float, K: np.ndarray, 
     ray_cam = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
     ray_base = T_base_camera[:3, :3] @ ray_cam
     if abs(ray_base[2]) < 1e-9:
-        raise PerceptionError("bad_camera", "grasp labels need a camera that looks down at the table")
+        raise PerceptionError(PerceptionReason.BAD_CAMERA, "grasp labels need a camera that looks down at the table")
     return float((height - T_base_camera[2, 3]) / ray_base[2])
 
 
@@ -398,17 +398,17 @@ def read_labelled_image(rgb_path: str | Path) -> LabelledImage:
     """Read an image written by :func:`write_labelled_image` (give its ``*_RGB.png`` path)."""
     rgb_path = Path(rgb_path)
     if not rgb_path.name.endswith("_RGB.png"):
-        raise PerceptionError("bad_dataset", f"{rgb_path}: not a *_RGB.png file of a grasp data set")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{rgb_path}: not a *_RGB.png file of a grasp data set")
     base = str(rgb_path)[: -len("_RGB.png")]
     try:
         meta = json.loads(Path(f"{base}_objects.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
-        raise PerceptionError("bad_dataset", f"{base}_objects.json: cannot read the image's labels ({exc}); regenerate the data") from exc
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{base}_objects.json: cannot read the image's labels ({exc}); regenerate the data") from exc
     bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
     depth = cv2.imread(f"{base}_perfect_depth.tiff", cv2.IMREAD_UNCHANGED)
     seg = cv2.imread(f"{base}_segmentation.png", cv2.IMREAD_UNCHANGED)
     if bgr is None or depth is None or seg is None:
-        raise PerceptionError("bad_dataset", f"{base}: RGB, depth or segmentation file missing or unreadable; regenerate the data")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{base}: RGB, depth or segmentation file missing or unreadable; regenerate the data")
     objects = tuple(
         ObjectLabels(
             index=o["index"],
@@ -435,7 +435,7 @@ def list_images(data_dir: str | Path, split: str) -> list[Path]:
     """The ``*_RGB.png`` files of one split of a generated data set, in a fixed order."""
     folder = Path(data_dir) / split
     if not folder.is_dir():
-        raise PerceptionError("bad_dataset", f"{folder}: no '{split}' split here; generate data with `executive train-grasp-net --generate N --data {data_dir}`")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{folder}: no '{split}' split here; generate data with `executive train-grasp-net --generate N --data {data_dir}`")
     return sorted(folder.glob("*_RGB.png"))
 
 
@@ -527,7 +527,7 @@ def _plan_splits(params: GeneratorParams):
             yield k, kind, scene_seed, spec, split
         k += 1
         if k > 50 * sum(want.values()) + 1000:
-            raise PerceptionError("bad_generator", f"grasp data: could not fill the splits {want} from {k} scenes: "
+            raise PerceptionError(PerceptionReason.BAD_GENERATOR, f"grasp data: could not fill the splits {want} from {k} scenes: "
                                                    "hold out fewer objects")
 
 

@@ -36,9 +36,9 @@ from torch import nn
 from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.postprocess import PostprocessParams, maps_to_camera, postprocess_net_output
-from perception.preprocess import CropTransform, NET_INPUT_SIZE, preprocess
+from perception.preprocess import NET_INPUT_SIZE, CropTransform, preprocess
 from perception.types import GraspMaps
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "grasp_net.pt"
@@ -253,9 +253,9 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     """
     path = Path(path)
     if not path.is_file():
-        raise PerceptionError("missing_weights", f"grasp network weights {path} do not exist: pass --weights FILE")
+        raise PerceptionError(PerceptionReason.MISSING_WEIGHTS, f"grasp network weights {path} do not exist: pass --weights FILE")
     if _is_torchscript(path):
-        raise PerceptionError("bad_weights", f"{path} is a TorchScript archive, not a GR-ConvNet checkpoint: "
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} is a TorchScript archive, not a GR-ConvNet checkpoint: "
                                              "save the model's state_dict() instead")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
@@ -265,15 +265,15 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
         try:
             obj = torch.load(path, map_location="cpu", weights_only=False, pickle_module=_restricted_pickle)
         except UnsafeCheckpoint as exc:
-            raise PerceptionError("unsafe_checkpoint", f"{path} refused: {exc}; only state dicts and "
+            raise PerceptionError(PerceptionReason.UNSAFE_CHECKPOINT, f"{path} refused: {exc}; only state dicts and "
                                                        "pickled GR-ConvNet modules are read") from None
         except Exception as exc:  # noqa: BLE001 - corrupt or foreign files fail in many ways
-            raise PerceptionError("bad_weights", f"{path} is not a PyTorch checkpoint ({type(exc).__name__}: "
+            raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} is not a PyTorch checkpoint ({type(exc).__name__}: "
                                                  f"{str(exc).splitlines()[0][:120] if str(exc) else ''}); "
                                                  "pass a GR-ConvNet state_dict file") from None
     tensors = _tensors_of(obj)
     if not tensors:
-        raise PerceptionError("bad_weights", f"{path} holds no model tensors ({type(obj).__name__}); "
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} holds no model tensors ({type(obj).__name__}); "
                               "pass a GR-ConvNet state_dict or pickled module")
     return {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}
 
@@ -281,16 +281,16 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
 def network_from_state_dict(state: dict[str, torch.Tensor], source: str = "state dict") -> GenerativeResnet:
     """A GenerativeResnet in eval mode with ``state`` loaded; its channel size is read from conv1.
 
-    Raises PerceptionError("bad_weights") naming ``source`` for any other architecture or shape.
+    Raises PerceptionError(PerceptionReason.BAD_WEIGHTS) naming ``source`` for any other architecture or shape.
     """
     first = state.get("conv1.weight")
     if first is None or first.ndim != 4:
         keys = ", ".join(list(state)[:4])
-        raise PerceptionError("bad_weights", f"{source} is not a GR-ConvNet (GenerativeResnet) checkpoint: "
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{source} is not a GR-ConvNet (GenerativeResnet) checkpoint: "
                                              f"no conv1.weight (keys start {keys})")
     channel_size, in_channels = int(first.shape[0]), int(first.shape[1])
     if in_channels != INPUT_CHANNELS:
-        raise PerceptionError("bad_weights", f"{source} takes {in_channels} input channels; the project feeds "
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{source} takes {in_channels} input channels; the project feeds "
                                              f"{INPUT_CHANNELS} (depth, R, G, B): train an RGB-D network")
     model = GenerativeResnet(INPUT_CHANNELS, channel_size)
     expected = model.state_dict()
@@ -304,7 +304,7 @@ def network_from_state_dict(state: dict[str, torch.Tensor], source: str = "state
             f"unexpected {', '.join(unexpected[:3])}" if unexpected else "",
             f"shape {', '.join(wrong[:2])}" if wrong else "",
         ]))
-        raise PerceptionError("bad_weights", f"{source} does not match GR-ConvNet channel size {channel_size}: {details}")
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{source} does not match GR-ConvNet channel size {channel_size}: {details}")
     model.load_state_dict(state, strict=True)
     return model.eval()
 
@@ -358,7 +358,7 @@ class GraspNetwork:
         """
         if path is None:
             if not DEFAULT_WEIGHTS.is_file():
-                raise PerceptionError("missing_weights", f"no shipped grasp network weights at {DEFAULT_WEIGHTS}: "
+                raise PerceptionError(PerceptionReason.MISSING_WEIGHTS, f"no shipped grasp network weights at {DEFAULT_WEIGHTS}: "
                                                          "pass --weights FILE or train them with `executive train-grasp-net`")
             path = DEFAULT_WEIGHTS
         path = Path(path)

@@ -29,9 +29,9 @@ import torch
 import torch.nn.functional as F
 
 from perception.correction import CorrectionParams, correct_grasp
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
-from perception.grasp_net import GenerativeResnet, GraspNetwork, INPUT_CHANNELS, save_state_dict
+from perception.grasp_net import INPUT_CHANNELS, GenerativeResnet, GraspNetwork, save_state_dict
 from perception.lift import pixels_for_distance
 from perception.metric import grasp_matches
 from perception.postprocess import PostprocessParams, net_targets, wrap_angle
@@ -336,7 +336,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     train_files = list_images(data_dir, "train")
     val_files = list_images(data_dir, "val")[: config.max_val_images]
     if not train_files:
-        raise PerceptionError("bad_dataset", f"{data_dir}/train holds no *_RGB.png images: generate the data first")
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_dir}/train holds no *_RGB.png images: generate the data first")
     torch.set_num_threads(config.num_threads)
     torch.manual_seed(config.seed)
     model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout)
@@ -347,7 +347,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     if resume and checkpoint_path.is_file():
         state = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
         if state["config"] != asdict(config):
-            raise PerceptionError("bad_checkpoint", f"{checkpoint_path} was made with another configuration "
+            raise PerceptionError(PerceptionReason.BAD_CHECKPOINT, f"{checkpoint_path} was made with another configuration "
                                                     f"({state['config']}): resume with the same options or drop --resume")
         model.load_state_dict(state["model"])
         optimiser.load_state_dict(state["optimizer"])

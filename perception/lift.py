@@ -37,9 +37,8 @@ import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.types import Grasp2D, GraspPose, TargetMask
-
 
 SUPPORT_NOISE = 0.003  # m: depth noise of the support estimate near the table (add it to a clearance)
 
@@ -70,7 +69,7 @@ def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
         return None
     m = np.asarray(mask.mask if isinstance(mask, TargetMask) else mask).astype(bool, copy=False)
     if m.shape != tuple(shape):
-        raise PerceptionError("bad_mask", f"target mask is {m.shape}, the frame is {tuple(shape)}: segment this frame")
+        raise PerceptionError(PerceptionReason.BAD_MASK, f"target mask is {m.shape}, the frame is {tuple(shape)}: segment this frame")
     return m
 
 
@@ -78,12 +77,12 @@ def centre_depth(frame: RGBDFrame, center: tuple[float, float], mask: np.ndarray
                  params: LiftParams = LiftParams()) -> float:
     """Robust camera depth (m) at ``center``: median of valid readings in a growing window.
 
-    Raises PerceptionError("no_depth") when the largest window holds no valid reading.
+    Raises PerceptionError(PerceptionReason.NO_DEPTH) when the largest window holds no valid reading.
     """
     h, w = frame.depth.shape
     u, v = int(round(center[0])), int(round(center[1]))
     if not (0 <= u < w and 0 <= v < h):
-        raise PerceptionError("bad_grasp", f"grasp centre ({center[0]:.1f}, {center[1]:.1f}) is outside the {w}x{h} image")
+        raise PerceptionError(PerceptionReason.BAD_GRASP, f"grasp centre ({center[0]:.1f}, {center[1]:.1f}) is outside the {w}x{h} image")
     r = params.window_px
     while True:
         rows, cols = slice(max(0, v - r), v + r + 1), slice(max(0, u - r), u + r + 1)
@@ -94,7 +93,7 @@ def centre_depth(frame: RGBDFrame, center: tuple[float, float], mask: np.ndarray
         if valid.any():
             return float(np.median(d[valid]))
         if r >= params.max_window_px:
-            raise PerceptionError("no_depth", f"no valid depth within {r} px of grasp centre ({u}, {v}): "
+            raise PerceptionError(PerceptionReason.NO_DEPTH, f"no valid depth within {r} px of grasp centre ({u}, {v}): "
                                               "re-perceive or check the depth camera")
         r = min(2 * r + 1, params.max_window_px)
 
@@ -219,13 +218,13 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
                max_opening: float = 0.12, params: LiftParams = LiftParams()) -> GraspPose:
     """The top-down grasp pose in the base frame for ``grasp`` (see the module docstring).
 
-    Raises PerceptionError("no_depth") when there is no depth near the centre,
+    Raises PerceptionError(PerceptionReason.NO_DEPTH) when there is no depth near the centre,
     ("bad_grasp") for a centre outside the image or a grasp without width, ("bad_mask") for a mask of
     another size.
     """
     # The width map is clipped at 0: such a grasp opens the fingers nowhere, and the planner would refuse it.
     if not grasp.width > 0:
-        raise PerceptionError("bad_grasp", f"grasp at ({grasp.center[0]:.0f}, {grasp.center[1]:.0f}) has width "
+        raise PerceptionError(PerceptionReason.BAD_GRASP, f"grasp at ({grasp.center[0]:.0f}, {grasp.center[1]:.0f}) has width "
                                            f"{grasp.width:.1f} px: the fingers would not open; try another grasp")
     m = _mask_of(mask, frame.depth.shape)
     z_cam = centre_depth(frame, grasp.center, m, params)
@@ -240,7 +239,7 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     closing[2] = 0.0
     norm = float(np.linalg.norm(closing))
     if norm < 1e-9:
-        raise PerceptionError("bad_grasp", f"grasp axis at ({u:.0f}, {v:.0f}) is parallel to the camera's view "
+        raise PerceptionError(PerceptionReason.BAD_GRASP, f"grasp axis at ({u:.0f}, {v:.0f}) is parallel to the camera's view "
                                            "and has no direction on the table")
     x_axis = closing / norm
     if math.atan2(x_axis[1], x_axis[0]) <= -math.pi / 2 or math.atan2(x_axis[1], x_axis[0]) > math.pi / 2:
@@ -256,7 +255,7 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     if floor is not None and floor > ceiling:
         narrowed = _clear_opening(frame, m, grasp, opening_px, z_cam, ceiling, params)
         if narrowed is None:
-            raise PerceptionError("fingers_blocked", f"a finger would land on something {100 * floor:.1f} cm high beside "
+            raise PerceptionError(PerceptionReason.FINGERS_BLOCKED, f"a finger would land on something {100 * floor:.1f} cm high beside "
                                                      f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
         opening_px, floor = narrowed
         opening = opening_px / px_per_m

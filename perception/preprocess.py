@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 
 NET_INPUT_SIZE = 224
 
@@ -37,9 +37,9 @@ class CropTransform:
     def __post_init__(self):
         h, w = self.image_shape
         if self.size <= 0 or self.out_size <= 0:
-            raise PerceptionError("bad_crop", f"crop size {self.size} -> {self.out_size} px must be positive")
+            raise PerceptionError(PerceptionReason.BAD_CROP, f"crop size {self.size} -> {self.out_size} px must be positive")
         if self.u0 < 0 or self.v0 < 0 or self.u0 + self.size > w or self.v0 + self.size > h:
-            raise PerceptionError("bad_crop", f"crop u {self.u0}..{self.u0 + self.size}, v {self.v0}..{self.v0 + self.size} "
+            raise PerceptionError(PerceptionReason.BAD_CROP, f"crop u {self.u0}..{self.u0 + self.size}, v {self.v0}..{self.v0 + self.size} "
                                               f"leaves the {w}x{h} image: use a smaller crop")
 
     @property
@@ -66,7 +66,7 @@ class CropTransform:
         h, w = image_shape
         size = int(crop_size)
         if size > min(h, w):
-            raise PerceptionError("bad_crop", f"crop of {size} px does not fit the {w}x{h} image: use at most {min(h, w)}")
+            raise PerceptionError(PerceptionReason.BAD_CROP, f"crop of {size} px does not fit the {w}x{h} image: use at most {min(h, w)}")
         u0 = int(np.clip(round(center_uv[0] - (size - 1) / 2.0), 0, w - size))
         v0 = int(np.clip(round(center_uv[1] - (size - 1) / 2.0), 0, h - size))
         return cls(u0, v0, size, int(out_size), (int(h), int(w)))
@@ -104,14 +104,14 @@ class CropTransform:
 def fill_depth_holes(depth: np.ndarray, source: str = "frame") -> np.ndarray:
     """``depth`` (float32, m) with every 0/NaN/inf pixel set to its nearest valid reading.
 
-    Raises PerceptionError("no_depth") when no pixel is valid.
+    Raises PerceptionError(PerceptionReason.NO_DEPTH) when no pixel is valid.
     """
     depth = np.asarray(depth, dtype=np.float32)
     valid = np.isfinite(depth) & (depth > 0)
     if valid.all():
         return depth
     if not valid.any():
-        raise PerceptionError("no_depth", f"{source} has no valid depth reading (all 0 or NaN): check the depth camera")
+        raise PerceptionError(PerceptionReason.NO_DEPTH, f"{source} has no valid depth reading (all 0 or NaN): check the depth camera")
     # Each valid pixel is a zero of the input and gets its own label; holes take the label of the nearest one.
     _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
                                                 labelType=cv2.DIST_LABEL_PIXEL)
@@ -135,9 +135,9 @@ def normalise_rgb(rgb: np.ndarray) -> np.ndarray:
 def preprocess(rgb: np.ndarray, depth: np.ndarray, crop: CropTransform) -> np.ndarray:
     """The network input, 4 x out_size x out_size float32: depth, R, G, B normalised as in GR-ConvNet."""
     if rgb.ndim != 3 or rgb.shape[2] != 3 or depth.shape != rgb.shape[:2]:
-        raise PerceptionError("bad_frame", f"frame has rgb {rgb.shape} and depth {depth.shape}: expected HxWx3 and HxW")
+        raise PerceptionError(PerceptionReason.BAD_FRAME, f"frame has rgb {rgb.shape} and depth {depth.shape}: expected HxWx3 and HxW")
     if tuple(depth.shape) != tuple(crop.image_shape):
-        raise PerceptionError("bad_crop", f"crop was made for a {crop.image_shape} image, frame is {depth.shape}")
+        raise PerceptionError(PerceptionReason.BAD_CROP, f"crop was made for a {crop.image_shape} image, frame is {depth.shape}")
     rows, cols = crop.camera_slices
     region = f"depth inside the network crop (u {crop.u0}..{crop.u0 + crop.size - 1}, v {crop.v0}..{crop.v0 + crop.size - 1})"
     depth_patch = fill_depth_holes(depth[rows, cols], source=region)

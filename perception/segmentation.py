@@ -43,7 +43,7 @@ import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.types import TargetMask
 
 
@@ -130,12 +130,12 @@ class Segmenter:
         self.params = params or SegmentationParams()
         if self.params.plane not in _PLANE_MODES:
             raise PerceptionError(
-                "bad_parameters",
+                PerceptionReason.BAD_PARAMETERS,
                 f"SegmentationParams.plane={self.params.plane!r}: use one of {', '.join(_PLANE_MODES)}",
             )
         if self.params.scale < 1:
             raise PerceptionError(
-                "bad_parameters", f"SegmentationParams.scale={self.params.scale}: use an integer >= 1"
+                PerceptionReason.BAD_PARAMETERS, f"SegmentationParams.scale={self.params.scale}: use an integer >= 1"
             )
         self._neck_kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * self.params.neck_radius + 1,) * 2)
         self._gap_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * self.params.gap + 1,) * 2)
@@ -179,7 +179,7 @@ class Segmenter:
             T_plane_camera = _known_plane(frame.T_base_camera)
             if T_plane_camera is None and p.plane == "known":
                 raise PerceptionError(
-                    "no_plane", "frame.T_base_camera is not a finite rigid pose: cannot use the table plane z = 0"
+                    PerceptionReason.NO_PLANE, "frame.T_base_camera is not a finite rigid pose: cannot use the table plane z = 0"
                 )
         if T_plane_camera is not None:
             h = _plane_coordinate(T_plane_camera, 2, depth, ray_x, ray_y)
@@ -228,7 +228,7 @@ class Segmenter:
         p = self.params
         rows, cols = np.nonzero(valid)
         if rows.size < 3:
-            raise PerceptionError("no_plane", "frame.depth has fewer than 3 valid pixels: cannot fit a support plane")
+            raise PerceptionError(PerceptionReason.NO_PLANE, "frame.depth has fewer than 3 valid pixels: cannot fit a support plane")
         rng = np.random.default_rng(0)  # the same frame always gives the same plane
         pick = rng.choice(rows.size, size=min(p.ransac_samples, rows.size), replace=False)
         r, c = rows[pick], cols[pick]
@@ -240,7 +240,7 @@ class Segmenter:
         norms = np.linalg.norm(normals, axis=1)
         ok = norms > 1e-9
         if not np.any(ok):
-            raise PerceptionError("no_plane", "frame.depth points are collinear: cannot fit a support plane")
+            raise PerceptionError(PerceptionReason.NO_PLANE, "frame.depth points are collinear: cannot fit a support plane")
         normals, a = normals[ok] / norms[ok, None], a[ok]
         offsets = -np.einsum("ij,ij->i", normals, a)
         inliers = np.abs(pts @ normals.T + offsets) < p.plane_tolerance
@@ -270,7 +270,7 @@ class Segmenter:
         seed = self._nearest_foreground(scene, i, j)
         if seed is None:
             raise PerceptionError(
-                "no_object_at_point",
+                PerceptionReason.NO_OBJECT_AT_POINT,
                 f"click ({prompt.u:.0f}, {prompt.v:.0f}): nothing stands above the table there; click on an object",
             )
         blobs = self._object_of(scene, int(scene.parts.labels[seed]), seed)
@@ -496,7 +496,7 @@ class Segmenter:
         candidates = self._box_candidates(scene, prompt)
         if not candidates:
             raise PerceptionError(
-                "no_object_in_box",
+                PerceptionReason.NO_OBJECT_IN_BOX,
                 f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): no object fits inside it",
             )
         in_box = [c for c in candidates if c.in_box]
@@ -528,7 +528,7 @@ class Segmenter:
         in_box[0] = 0
         if not np.any(in_box):
             raise PerceptionError(
-                "no_object_in_box",
+                PerceptionReason.NO_OBJECT_IN_BOX,
                 f"box ({prompt.u0:.0f}, {prompt.v0:.0f}, {prompt.u1:.0f}, {prompt.v1:.0f}): "
                 "nothing stands above the table inside it",
             )
@@ -880,14 +880,14 @@ def _known_plane(T_base_camera) -> np.ndarray | None:
 def _check_frame(frame: RGBDFrame) -> tuple[int, int]:
     rgb, depth = np.asarray(frame.rgb), np.asarray(frame.depth)
     if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
-        raise PerceptionError("bad_frame", f"frame.rgb has shape {rgb.shape} dtype {rgb.dtype}: expected HxWx3 uint8")
+        raise PerceptionError(PerceptionReason.BAD_FRAME, f"frame.rgb has shape {rgb.shape} dtype {rgb.dtype}: expected HxWx3 uint8")
     if depth.shape != rgb.shape[:2]:
         raise PerceptionError(
-            "bad_frame", f"frame.depth has shape {depth.shape}: expected {rgb.shape[:2]} like frame.rgb"
+            PerceptionReason.BAD_FRAME, f"frame.depth has shape {depth.shape}: expected {rgb.shape[:2]} like frame.rgb"
         )
     K = np.asarray(frame.K)
     if K.shape != (3, 3) or not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
-        raise PerceptionError("bad_frame", "frame.K is not a 3x3 intrinsics matrix with positive focal lengths")
+        raise PerceptionError(PerceptionReason.BAD_FRAME, "frame.K is not a 3x3 intrinsics matrix with positive focal lengths")
     return rgb.shape[0], rgb.shape[1]
 
 
@@ -896,30 +896,30 @@ def _check_prompt(prompt, width: int, height: int) -> None:
         u, v = prompt.u, prompt.v
         if not (np.isfinite(u) and np.isfinite(v) and 0 <= u < width and 0 <= v < height):
             raise PerceptionError(
-                "bad_prompt", f"point prompt ({u}, {v}) is outside the {width}x{height} image: click inside it"
+                PerceptionReason.BAD_PROMPT, f"point prompt ({u}, {v}) is outside the {width}x{height} image: click inside it"
             )
         return
     if isinstance(prompt, BoxPrompt):
         corners = (prompt.u0, prompt.v0, prompt.u1, prompt.v1)
         if not all(np.isfinite(c) for c in corners):
-            raise PerceptionError("bad_prompt", f"box prompt {corners} has a non-finite corner")
+            raise PerceptionError(PerceptionReason.BAD_PROMPT, f"box prompt {corners} has a non-finite corner")
         if prompt.u1 - prompt.u0 < 1 or prompt.v1 - prompt.v0 < 1:
             raise PerceptionError(
-                "bad_prompt", f"box prompt {corners} is empty: give (u0, v0, u1, v1) with u1 > u0 and v1 > v0"
+                PerceptionReason.BAD_PROMPT, f"box prompt {corners} is empty: give (u0, v0, u1, v1) with u1 > u0 and v1 > v0"
             )
         if prompt.u1 <= 0 or prompt.v1 <= 0 or prompt.u0 >= width or prompt.v0 >= height:
             raise PerceptionError(
-                "bad_prompt", f"box prompt {corners} lies outside the {width}x{height} image: give a box on the image"
+                PerceptionReason.BAD_PROMPT, f"box prompt {corners} lies outside the {width}x{height} image: give a box on the image"
             )
         if prompt.votes is not None:
             votes = np.asarray(prompt.votes)
             if votes.ndim != 2 or votes.shape[1] != 3 or not np.all(np.isfinite(votes)):
                 raise PerceptionError(
-                    "bad_prompt", f"box prompt votes of shape {votes.shape}: give finite (N, 3) rows (u, v, probability)"
+                    PerceptionReason.BAD_PROMPT, f"box prompt votes of shape {votes.shape}: give finite (N, 3) rows (u, v, probability)"
                 )
         return
     raise PerceptionError(
-        "bad_prompt", f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"
+        PerceptionReason.BAD_PROMPT, f"prompt of type {type(prompt).__name__}: give a PointPrompt(u, v) or BoxPrompt(u0, v0, u1, v1)"
     )
 
 

@@ -5,7 +5,7 @@ import math
 
 import numpy as np
 
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.metric import angle_difference
 from perception.postprocess import find_peaks, grasp_at
 from perception.types import Grasp2D, GraspMaps, TargetMask
@@ -22,7 +22,7 @@ def mask_array(mask: TargetMask | np.ndarray, shape: tuple[int, int]) -> np.ndar
     """The HxW bool array of ``mask`` (a TargetMask or an array), checked against the maps' shape."""
     array = np.asarray(mask.mask if isinstance(mask, TargetMask) else mask)
     if array.shape != tuple(shape):
-        raise PerceptionError("bad_mask", f"target mask is {array.shape}, grasp maps are {tuple(shape)}: "
+        raise PerceptionError(PerceptionReason.BAD_MASK, f"target mask is {array.shape}, grasp maps are {tuple(shape)}: "
                                           "segment the same frame the maps came from")
     return array.astype(bool, copy=False)
 
@@ -31,19 +31,19 @@ def select_grasps(maps: GraspMaps, mask: TargetMask | np.ndarray, k: int = 5,
                   min_distance: int = SELECTION_MIN_DISTANCE_PX) -> list[Grasp2D]:
     """Up to ``k`` distinct grasp peaks of quality x mask, best first; the first is argmax(Q * M).
 
-    Raises PerceptionError("no_grasp_in_mask") when the mask is empty or the
+    Raises PerceptionError(PerceptionReason.NO_GRASP_IN_MASK) when the mask is empty or the
     network gives every masked pixel zero quality (e.g. the object lies
     outside the network's crop).
     """
     m = mask_array(mask, maps.quality.shape)
     vs, us = np.nonzero(m)
     if len(vs) == 0:
-        raise PerceptionError("no_grasp_in_mask", "target mask is empty: select the target again")
+        raise PerceptionError(PerceptionReason.NO_GRASP_IN_MASK, "target mask is empty: select the target again")
     # Work on the mask's bounding box only: a few thousand pixels instead of the whole image.
     v0, v1, u0, u1 = vs.min(), vs.max() + 1, us.min(), us.max() + 1
     masked = np.where(m[v0:v1, u0:u1], maps.quality[v0:v1, u0:u1], 0.0).astype(np.float32)
     if not masked.max() > 0:
-        raise PerceptionError("no_grasp_in_mask", f"no grasp quality inside the target mask (box u {u0}..{u1 - 1}, "
+        raise PerceptionError(PerceptionReason.NO_GRASP_IN_MASK, f"no grasp quality inside the target mask (box u {u0}..{u1 - 1}, "
                                                   f"v {v0}..{v1 - 1}): is the target inside the network's crop?")
     peaks = find_peaks(masked, min_distance=min_distance, threshold=0.0, max_peaks=k)
     return [grasp_at(maps, int(u + u0), int(v + v0), quality=masked[v, u]) for u, v in peaks]

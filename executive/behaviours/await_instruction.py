@@ -20,7 +20,7 @@ class AwaitInstruction(StageBehaviour):
         if instruction is None:
             return Status.RUNNING
         self.stack.cycle = CycleRecord(instruction_id=instruction.id, started=self.stack.robot.now())
-        self._reason_board.set("")
+        self._reason_board.set(None)
         self._set_output("instruction", instruction)
         self.stack.events.emit("cycle", id=instruction.id, status="started", **instruction.describe())
         return Status.SUCCESS

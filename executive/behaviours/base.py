@@ -21,8 +21,8 @@ import py_trees
 from py_trees.common import Access, Status
 from py_trees.ports import BehaviourWithPorts
 
-from executive.errors import bug_line
-from hardware.errors import HardwareError
+from executive.errors import CycleReason, bug_line
+from hardware.errors import HardwareError, ReasonCode
 from motion.errors import PlanningError
 from perception.errors import PerceptionError
 
@@ -32,7 +32,7 @@ REASON_KEY = "/reason"
 class StageError(Exception):
     """What a worker job raised, as a reason code and one line (library errors keep their own reason)."""
 
-    def __init__(self, reason: str, message: str):
+    def __init__(self, reason: ReasonCode, message: str):
         super().__init__(message)
         self.reason = reason
 
@@ -49,10 +49,10 @@ class ReasonBoard:
         self._client = owner.attach_blackboard_client(name=f"{owner.name}/reason")
         self._client.register_key(key=REASON_KEY, access=access)
 
-    def get(self) -> str:
-        return self._client.get(REASON_KEY) if self._client.exists(REASON_KEY) else ""
+    def get(self) -> ReasonCode | None:
+        return self._client.get(REASON_KEY) if self._client.exists(REASON_KEY) else None
 
-    def set(self, reason: str) -> None:
+    def set(self, reason: ReasonCode | None) -> None:
         self._client.set(REASON_KEY, reason)
 
 
@@ -82,7 +82,7 @@ class StageBehaviour(BehaviourWithPorts):
         self.stack = kwargs["stack"]
 
     # -- reason codes -------------------------------------------------------------------------
-    def fail(self, reason: str, message: str = "") -> Status:
+    def fail(self, reason: ReasonCode, message: str = "") -> Status:
         """Record why this leaf failed and return FAILURE."""
         self.reason, self.message = reason, message or reason
         self._reason_board.set(reason)
@@ -114,7 +114,7 @@ class StageBehaviour(BehaviourWithPorts):
         except Exception as exc:
             line = f"{self.label}: {bug_line(exc)}"
             print(f"executive: internal error in {line}", file=sys.stderr)
-            raise StageError("internal_error", line) from exc
+            raise StageError(CycleReason.INTERNAL_ERROR, line) from exc
 
     def drop_work(self) -> None:
         """Forget a job on pre-emption (a running job cannot be interrupted; its result is discarded)."""

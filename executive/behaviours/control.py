@@ -11,10 +11,22 @@ from py_trees.common import Access, Status
 from py_trees.ports import PortsMixin
 
 from executive.behaviours.base import ReasonBoard
+from executive.errors import tree_reasons
+from hardware.errors import ReasonCode
 
 
-def _reason_set(text: str) -> frozenset[str]:
-    return frozenset(part.strip() for part in text.replace(";", ",").split(",") if part.strip())
+def reason_list(text: str) -> list[str]:
+    """The codes of a ``recover_on`` / ``give_up_on`` attribute (comma- or semicolon-separated)."""
+    return [part.strip() for part in text.replace(";", ",").split(",") if part.strip()]
+
+
+def _reason_set(text: str) -> frozenset[ReasonCode]:
+    """The registered codes ``text`` names; ValueError for a code no registry holds (the tree loader says where)."""
+    known = tree_reasons()
+    unknown = [code for code in reason_list(text) if code not in known]
+    if unknown:
+        raise ValueError(f"unknown reason code {unknown[0]!r}")
+    return frozenset(known[code] for code in reason_list(text))
 
 
 class RecoveryNode(PortsMixin, py_trees.composites.Composite):
@@ -29,6 +41,7 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
     INPUT_PORTS: dict = {}
     OUTPUT_PORTS: dict = {}
     CONFIG_BOUNDS = {"retries": (0, 20)}  # checked by the tree loader
+    REASON_ATTRIBUTES = ("recover_on",)  # lists of reason codes, checked against the registries by the loader
 
     def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour] | None = None, retries: int = 3, recover_on: str = "", **kwargs: Any):
         super().__init__(name=name, children=children, **kwargs)
@@ -81,6 +94,7 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
     INPUT_PORTS: dict = {}
     OUTPUT_PORTS: dict = {}
     CONFIG_BOUNDS = {"attempts": (1, 20)}  # checked by the tree loader
+    REASON_ATTRIBUTES = ("give_up_on",)
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour, attempts: int = 3, give_up_on: str = "", **kwargs: Any):
         super().__init__(name=name, child=child, **kwargs)

@@ -11,6 +11,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour, StageError
+from executive.errors import CycleReason
 from hardware.types import RGBDFrame
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
@@ -50,7 +51,7 @@ class _PoseStage(StageBehaviour):
 
     def update(self) -> Status:
         if self._raw is None:
-            return self.fail("candidates_exhausted", "no grasp candidate left to try")
+            return self.fail(CycleReason.CANDIDATES_EXHAUSTED, "no grasp candidate left to try")
         if not self.work_done():
             return Status.RUNNING
         try:
@@ -100,12 +101,12 @@ class CorrectPose(_PoseStage):
         # Different candidates often correct to the same centroid: after that grasp failed, the network's own
         # grasp gets its chance.
         repeated = pose is not None and cycle is not None and repeats(result.grasp, cycle.failed_grasps)
-        reason = "repeats_failed_grasp" if repeated else result.reason
+        reason = CycleReason.REPEATS_FAILED_GRASP if repeated else result.reason
         if cycle is not None:
             cycle.raw_grasp, cycle.raw_pose = self._raw, raw_pose
             cycle.correction_reasons.append(reason)
         if pose is None or repeated:
-            return self.fail(reason or "correction_degenerate", f"grasp correction not applied: {reason}")
+            return self.fail(reason or CycleReason.CORRECTION_DEGENERATE, f"grasp correction not applied: {reason}")
         if cycle is not None:
             cycle.corrected_grasp, cycle.corrected_pose = result.grasp, pose
         self._write(result.grasp, pose)

@@ -6,6 +6,7 @@ from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
+from executive.errors import CycleReason
 from motion.planning import PickPlacePlan
 
 PHASES = ("pick", "lift", "place")
@@ -50,9 +51,9 @@ class Execute(StageBehaviour):
 
     def update(self) -> Status:
         if self._phase not in PHASES:
-            return self.fail("bad_phase", f"phase {self._phase!r} is not one of {', '.join(PHASES)}")
+            return self.fail(CycleReason.BAD_PHASE, f"phase {self._phase!r} is not one of {', '.join(PHASES)}")
         if not self._steps:
-            return self.fail("empty_phase", f"the plan has no {self._phase} steps")
+            return self.fail(CycleReason.EMPTY_PHASE, f"the plan has no {self._phase} steps")
         status, reason = (Status.SUCCESS, "") if self._running is None else self._running.poll()
         while status == Status.SUCCESS:
             status, reason = self._start_next()

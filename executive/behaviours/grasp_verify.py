@@ -4,8 +4,9 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour
+from executive.behaviours.ports import NumberPort
+from executive.errors import CycleReason
 
 
 class GraspVerify(StageBehaviour):
@@ -42,9 +43,9 @@ class GraspVerify(StageBehaviour):
         if state.moving:
             if waited < self.get_input("timeout_s"):
                 return Status.RUNNING
-            return self.fail("gripper_unsettled", f"the fingers still move {waited:.1f} s after the lift")
+            return self.fail(CycleReason.GRIPPER_UNSETTLED, f"the fingers still move {waited:.1f} s after the lift")
         if state.opening <= self.get_input("min_opening"):
-            return self.fail("empty_grasp", f"the fingers closed to {state.opening * 1000:.1f} mm: nothing between them")
+            return self.fail(CycleReason.EMPTY_GRASP, f"the fingers closed to {state.opening * 1000:.1f} mm: nothing between them")
         if not state.holds_object:
-            return self.fail("grasp_slipped", state.reason or "the gripper no longer holds the object")
+            return self.fail(CycleReason.GRASP_SLIPPED, state.detail or "the gripper no longer holds the object")
         return Status.SUCCESS

@@ -3,13 +3,17 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from hardware.errors import HardwareError
+from executive.errors import CycleReason
+from hardware.errors import HardwareError, HardwareReason
 from hardware.interfaces import Robot
 from hardware.types import JointTrajectory, MotionState
 
 TRAJECTORY_MARGIN_S = 2.0  # robot seconds past a trajectory's duration before it counts as stuck
 GRIPPER_MIN_S = 0.15  # robot seconds before "not moving" is believed (the fingers need a step to start)
 GRIPPER_TIMEOUT_S = 3.0  # fingers squeezing an object may never report still; go on after this
+# The reason of a motion that ended short when the adapter gave none.
+UNEXPLAINED = {MotionState.FAULT: HardwareReason.DRIVER_ERROR, MotionState.STOPPED: HardwareReason.STOPPED,
+               MotionState.IDLE: CycleReason.MOTION_IDLE}
 
 
 class TrajectoryRun:
@@ -36,11 +40,10 @@ class TrajectoryRun:
             return Status.SUCCESS, ""
         if state.state in (MotionState.FAULT, MotionState.STOPPED, MotionState.IDLE):
             self.halt()  # after a fault too: whatever the adapter believes, the arm is told to hold still
-            # adapters report "code: detail"; the tree's recover_on / give_up_on lists match the code
-            return Status.FAILURE, state.reason.split(":", 1)[0].strip() or f"motion_{state.state.value}"
+            return Status.FAILURE, state.reason or UNEXPLAINED[state.state]
         if self.robot.now() > self._deadline:
             self.halt()
-            return Status.FAILURE, "motion_timeout"
+            return Status.FAILURE, CycleReason.MOTION_TIMEOUT
         return Status.RUNNING, ""
 
     def halt(self) -> None:

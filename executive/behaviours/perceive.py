@@ -5,6 +5,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour, StageError
+from executive.errors import CycleReason
 from hardware.types import RGBDFrame
 from perception.types import GraspMaps
 
@@ -26,7 +27,7 @@ class Perceive(StageBehaviour):
 
     def update(self) -> Status:
         if self._frame is None:
-            return self.fail("no_frame", "the camera gave no frame")
+            return self.fail(CycleReason.NO_FRAME, "the camera gave no frame")
         if not self.work_done():
             return Status.RUNNING
         try:

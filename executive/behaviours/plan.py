@@ -5,6 +5,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour, StageError
+from executive.errors import CycleReason
 from motion.planning import PickPlacePlan
 from perception.types import GraspPose
 
@@ -50,6 +51,6 @@ class NextCandidate(StageBehaviour):
         candidates = self.get_input("candidates")
         if index >= len(candidates):
             cause = self._reason_board.get()
-            return self.fail(cause or "candidates_exhausted", f"all {len(candidates)} grasp candidates failed ({cause})")
+            return self.fail(cause or CycleReason.CANDIDATES_EXHAUSTED, f"all {len(candidates)} grasp candidates failed ({cause})")
         self._set_output("next_index", index)
         return Status.SUCCESS

@@ -5,6 +5,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour
+from executive.errors import CycleReason
 from executive.events import grasp_record
 from executive.images import save_cycle_image
 from executive.instructions import Instruction
@@ -23,7 +24,7 @@ class ReportResult(StageBehaviour):
         instruction = self.get_input("instruction")
         success = self.get_input("success")
         cycle = self.stack.cycle
-        reason = "" if success else (self._reason_board.get() or "failed")
+        reason = "" if success else (self._reason_board.get() or CycleReason.FAILED)
         fields = {
             "id": instruction.id,
             "success": success,

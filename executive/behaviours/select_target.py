@@ -5,12 +5,13 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.ports import NumberPort
+from executive.errors import CycleReason
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
 from perception.appearance import colour_match, colour_signature, same_colour
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import pixels_for_distance
 from perception.preprocess import CropTransform
 from perception.segmentation import BoxPrompt, PointPrompt
@@ -117,13 +118,13 @@ class SelectTarget(StageBehaviour):
         try:
             mask = self.stack.segment(frame, PointPrompt(u, v))
         except PerceptionError as exc:
-            if exc.reason != "no_object_at_point" or last_seen is None or last_colour is None:
+            if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT or last_seen is None or last_colour is None:
                 raise
             missed, rejected = exc, np.zeros(last_seen.mask.shape, dtype=bool)
         else:
             if last_seen is None or last_colour is None or is_target(mask):
                 return mask
-            missed = PerceptionError("no_object_at_point", f"the object at ({u}, {v}) is not the one clicked before, "
+            missed = PerceptionError(PerceptionReason.NO_OBJECT_AT_POINT, f"the object at ({u}, {v}) is not the one clicked before, "
                                                            "which has moved out of reach of the search: click it again")
             rejected = mask.mask.copy()
         vs, us = np.nonzero(last_seen.mask)
@@ -138,7 +139,7 @@ class SelectTarget(StageBehaviour):
             try:
                 mask = self.stack.segment(frame, PointPrompt(su, sv))
             except PerceptionError as exc:
-                if exc.reason != "no_object_at_point":
+                if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT:
                     raise
                 continue
             if is_target(mask):
@@ -156,7 +157,7 @@ class SelectTarget(StageBehaviour):
         if self.stack.cycle is not None:
             self.stack.cycle.mask, self.stack.cycle.target_colour = mask, colour
         if not candidates:
-            return self.fail("no_grasp_in_mask", "the grasp network proposes no grasp inside the target mask")
+            return self.fail(PerceptionReason.NO_GRASP_IN_MASK, "the grasp network proposes no grasp inside the target mask")
         self._set_output("mask", mask)
         self._set_output("candidates", list(candidates))
         self._set_output("candidate_index", 0)

@@ -24,7 +24,7 @@ import math
 import time
 from pathlib import Path
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.interfaces import Robot
 from hardware.kinova.arm import KinovaArm
 from hardware.kinova.bridge import Bridge
@@ -74,7 +74,7 @@ def connect(url: str, calibration: str | Path, prefix: str = DEFAULT_PREFIX, tim
             time.sleep(POLL_S)
         missing = [what for check, what in checks if not check()]
         if missing:
-            raise HardwareError("driver_unavailable", f"rosbridge at {url} answers, but after {timeout:g} s: {'; '.join(missing)}")
+            raise HardwareError(HardwareReason.DRIVER_UNAVAILABLE, f"rosbridge at {url} answers, but after {timeout:g} s: {'; '.join(missing)}")
     except BaseException:
         bridge.close()
         raise

@@ -25,7 +25,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.kinova.actionlib import ABORTED, ACTIVE, PENDING, REJECTED, SUCCEEDED, ActionClient, GoalHandle
 from hardware.kinova.bridge import Bridge
 from hardware.kinova.driver import DriverNode
@@ -49,7 +49,7 @@ def urdf_joint_limits(description: RobotDescription) -> JointLimits:
     for name in description.arm_joints:
         limit = joints[name].find("limit") if name in joints else None
         if limit is None or limit.get("lower") is None or limit.get("upper") is None:
-            raise HardwareError("bad_urdf", f"{description.urdf_path}: joint {name} has no <limit lower upper>")
+            raise HardwareError(HardwareReason.BAD_URDF, f"{description.urdf_path}: joint {name} has no <limit lower upper>")
         lower.append(float(limit.get("lower")))
         upper.append(float(limit.get("upper")))
     return JointLimits(lower=np.array(lower), upper=np.array(upper), velocity=np.array(description.max_velocity, dtype=float))
@@ -74,7 +74,8 @@ class KinovaArm:
         self._orphan: GoalHandle | None = None  # active when the connection dropped: cancel it on return
         self._accepted_at: float | None = None
         self._state = MotionState.IDLE
-        self._reason = ""
+        self._reason: HardwareReason | None = None
+        self._detail = ""
         self._elapsed = 0.0
         self._max_error = 0.0
         self._action = ActionClient(bridge, f"/{driver.prefix}/follow_joint_trajectory",
@@ -114,14 +115,14 @@ class KinovaArm:
         """
         with self._lock:
             if self._measured is None:
-                raise HardwareError("timeout", f"no joint angles received on {self._angles_topic}: is the kinova driver running?")
+                raise HardwareError(HardwareReason.TIMEOUT, f"no joint angles received on {self._angles_topic}: is the kinova driver running?")
             return self._measured.copy()
 
     def _fresh_measurement(self) -> np.ndarray:
         with self._lock:
             age = time.monotonic() - self._measured_at
             if self._measured is None or age > STATE_MAX_AGE_S:
-                raise HardwareError("timeout", f"trajectory refused: no joint angles on {self._angles_topic} for {age:.1f} s "
+                raise HardwareError(HardwareReason.TIMEOUT, f"trajectory refused: no joint angles on {self._angles_topic} for {age:.1f} s "
                                                f"(the driver publishes at 10 Hz): is the driver running?")
             return self._measured.copy()
 
@@ -135,7 +136,7 @@ class KinovaArm:
         offset = np.abs(positions[0] - measured)
         if np.any(offset > START_TOLERANCE):
             j = int(np.argmax(offset))
-            refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
+            refuse(HardwareReason.START_MISMATCH, f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
                                            f"(tolerance {START_TOLERANCE} rad): plan from arm.joint_positions()")
         return times, positions, velocities
 
@@ -149,7 +150,7 @@ class KinovaArm:
     # -- commands -----------------------------------------------------------------------------------
     def execute(self, trajectory: JointTrajectory) -> None:
         if not self._bridge.connected:
-            raise HardwareError("connection_lost", f"trajectory refused: rosbridge at {self._bridge.url} is not connected")
+            raise HardwareError(HardwareReason.CONNECTION_LOST, f"trajectory refused: rosbridge at {self._bridge.url} is not connected")
         times, positions, velocities = self.validated(trajectory, self._fresh_measurement())
         goal = self._goal_for(times, positions, velocities)
         with self._lock:
@@ -157,11 +158,11 @@ class KinovaArm:
             self._goal_message, self._goal = goal, None
             self._accepted_at = None
             self._elapsed, self._max_error = 0.0, 0.0
-            self._state, self._reason = MotionState.MOVING, ""
+            self._state, self._reason, self._detail = MotionState.MOVING, None, ""
             self._advance()
 
-    def _fault(self, reason: str) -> None:
-        self._state, self._reason = MotionState.FAULT, reason
+    def _fault(self, reason: HardwareReason, detail: str) -> None:
+        self._state, self._reason, self._detail = MotionState.FAULT, reason, detail
         self._goal_message = None
 
     def _cancel_quietly(self, goal: GoalHandle | None) -> None:
@@ -178,8 +179,8 @@ class KinovaArm:
         now = time.monotonic()
         if self._goal_message is not None:
             goal, problem = self._driver.send_when_ready(self._action, self._goal_message)
-            if problem:
-                self._fault(problem)
+            if problem is not None:
+                self._fault(problem.reason, str(problem))
                 return
             if goal is None:
                 return
@@ -190,21 +191,21 @@ class KinovaArm:
             if self._measured_at > goal.ended_at:
                 self._state, self._elapsed = MotionState.SUCCEEDED, duration
             elif now - goal.ended_at > STATE_MAX_AGE_S:
-                self._fault(f"timeout: no joint angles on {self._angles_topic} after the trajectory ended")
+                self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} after the trajectory ended")
             return
         if goal.state == REJECTED:
-            self._fault(f"goal_rejected: the driver rejected the trajectory ({goal.text or 'no reason given'})")
+            self._fault(HardwareReason.GOAL_REJECTED, f"the driver rejected the trajectory ({goal.text or 'no reason given'})")
             return
         if goal.state == ABORTED:
-            self._fault(f"driver_error: the driver aborted the trajectory ({goal.text or 'no reason given'})")
+            self._fault(HardwareReason.DRIVER_ERROR, f"the driver aborted the trajectory ({goal.text or 'no reason given'})")
             return
         if goal.done:  # preempted, recalled or lost without our asking
-            self._fault(f"driver_error: the trajectory ended as {goal.state_name} ({goal.text or 'no reason given'})")
+            self._fault(HardwareReason.DRIVER_ERROR, f"the trajectory ended as {goal.state_name} ({goal.text or 'no reason given'})")
             return
         if goal.state in (None, PENDING):
             if now - goal.sent_at > ACCEPT_TIMEOUT_S:
                 self._cancel_quietly(goal)
-                self._fault(f"timeout: the driver did not accept the trajectory within {ACCEPT_TIMEOUT_S:g} s "
+                self._fault(HardwareReason.TIMEOUT, f"the driver did not accept the trajectory within {ACCEPT_TIMEOUT_S:g} s "
                             f"(is joint_trajectory_action_server running?)")
             return
         if goal.state == ACTIVE and self._accepted_at is None:
@@ -212,24 +213,25 @@ class KinovaArm:
         self._elapsed = now - (self._accepted_at if self._accepted_at is not None else goal.sent_at)
         if now - self._measured_at > STATE_MAX_AGE_S:
             self._cancel_quietly(goal)
-            self._fault(f"timeout: no joint angles on {self._angles_topic} for {now - self._measured_at:.1f} s during the trajectory")
+            self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} for {now - self._measured_at:.1f} s "
+                                                "during the trajectory")
             return
         error = float(np.max(np.abs(self._trajectory.sample(min(self._elapsed, duration)) - self._measured)))
         self._max_error = max(self._max_error, error)
         if self._elapsed > OVERRUN_FACTOR * duration + OVERRUN_MARGIN_S:
             self._cancel_quietly(goal)
-            self._fault(f"timeout: the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
+            self._fault(HardwareReason.TIMEOUT, f"the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
 
     def status(self) -> MotionStatus:
         with self._lock:
             self._advance()
-            return MotionStatus(self._state, self._elapsed, self._max_error, self._reason)
+            return MotionStatus(self._state, self._elapsed, self._max_error, self._reason, self._detail)
 
     def stop(self) -> None:
         """Cancel the trajectory and call the driver's ``in/stop``; never raises (nothing can be sent while disconnected)."""
         with self._lock:
             if self._state == MotionState.MOVING:
-                self._state, self._reason = MotionState.STOPPED, "stopped"
+                self._state, self._reason, self._detail = MotionState.STOPPED, HardwareReason.STOPPED, "halted by stop()"
             self._goal_message = None
             self._cancel_quietly(self._goal)
         self._driver.stop()
@@ -241,7 +243,7 @@ class KinovaArm:
             if self._state == MotionState.MOVING:
                 if self._goal is not None and not self._goal.done:
                     self._orphan = self._goal
-                self._fault(f"connection_lost: rosbridge at {self._bridge.url} dropped during the trajectory "
+                self._fault(HardwareReason.CONNECTION_LOST, f"rosbridge at {self._bridge.url} dropped during the trajectory "
                             f"(it is not resent; the adapter cancels it on reconnect)")
 
     def _connection_back(self) -> None:
@@ -258,7 +260,7 @@ class KinovaArm:
         with self._lock:
             self._goal_message = None
             if self._state == MotionState.MOVING:
-                self._state, self._reason = MotionState.STOPPED, "stopped"
+                self._state, self._reason, self._detail = MotionState.STOPPED, HardwareReason.STOPPED, "halted by stop()"
             goals, self._orphan = (self._goal, self._orphan), None
         for goal in goals:
             self._cancel_quietly(goal)

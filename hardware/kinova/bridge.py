@@ -4,7 +4,7 @@ roslibpy queues whatever is sent while the connection is down and delivers it
 after the next reconnect. For an arm that is the wrong thing: a trajectory
 planned before a drop would start moving after it. Every send here therefore
 goes to the live connection at once or not at all: sending while disconnected
-raises ``HardwareError("connection_lost")``. Subscriptions and advertisements
+raises ``HardwareError(HardwareReason.CONNECTION_LOST)``. Subscriptions and advertisements
 are renewed at once on every reconnect (roslibpy's own renewal waits a second).
 
 Callbacks (topic messages, service responses, connection events) run on
@@ -20,7 +20,7 @@ from urllib.parse import urlsplit
 import roslibpy
 from roslibpy.core import RosTimeoutError
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 
 TRANSPORT = "asyncio"  # per-process event loop of autobahn's asyncio flavour; no twisted reactor singleton
 RECONNECT_MAX_DELAY_S = 5.0  # keep trying to come back every few seconds, never hours (roslibpy's default)
@@ -41,7 +41,7 @@ def parse_url(url: str) -> tuple[str, int]:
     except ValueError:
         port = None
     if parts.scheme not in ("ws", "wss") or not parts.hostname or port is None:
-        raise HardwareError("bad_url", f"rosbridge address {url!r} is not ws://HOST:PORT (e.g. ws://192.168.1.10:9090)")
+        raise HardwareError(HardwareReason.BAD_URL, f"rosbridge address {url!r} is not ws://HOST:PORT (e.g. ws://192.168.1.10:9090)")
     return parts.hostname, port
 
 
@@ -96,7 +96,7 @@ class Bridge:
         except RosTimeoutError:
             self._abandon()
             raise HardwareError(
-                "bridge_unreachable",
+                HardwareReason.BRIDGE_UNREACHABLE,
                 f"no rosbridge answered at {url} within {timeout:g} s: start `roslaunch rosbridge_server "
                 f"rosbridge_websocket.launch` on the robot's ROS machine and check the address") from None
 
@@ -152,10 +152,10 @@ class Bridge:
         """
         with self._lock:
             if self._closed:
-                raise HardwareError("connection_lost", f"the rosbridge connection to {self.url} was shut down")
+                raise HardwareError(HardwareReason.CONNECTION_LOST, f"the rosbridge connection to {self.url} was shut down")
             proto = self._proto if self._connected else None
             if proto is None:
-                raise HardwareError("connection_lost", f"rosbridge at {self.url} is not connected (reconnecting)")
+                raise HardwareError(HardwareReason.CONNECTION_LOST, f"rosbridge at {self.url} is not connected (reconnecting)")
             if deliver is None:
                 proto.send_ros_message(roslibpy.Message(op))  # schedules the write on roslibpy's loop; never blocks
             else:

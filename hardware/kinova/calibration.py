@@ -29,14 +29,14 @@ from pathlib import Path
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 
 ROTATION_TOLERANCE = 1e-3  # |R^T R - I| and |det R - 1| allowed from rounding in a hand-written file
 KEYS = {"matrix", "translation", "quaternion_xyzw"}
 
 
 def _bad(path: Path, what: str) -> HardwareError:
-    return HardwareError("bad_calibration", f"{path}: {what} (see hardware/kinova/calibration.py for the format)")
+    return HardwareError(HardwareReason.BAD_CALIBRATION, f"{path}: {what} (see hardware/kinova/calibration.py for the format)")
 
 
 def _rotation_from_quaternion(q: np.ndarray) -> np.ndarray:
@@ -66,9 +66,9 @@ def load_calibration(path: str | Path) -> np.ndarray:
     try:
         data = tomllib.loads(path.read_text())
     except FileNotFoundError:
-        raise HardwareError("bad_calibration", f"{path}: no such calibration file (its format: docs/kinova.md)") from None
+        raise HardwareError(HardwareReason.BAD_CALIBRATION, f"{path}: no such calibration file (its format: docs/kinova.md)") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise HardwareError("bad_calibration", f"{path}: cannot read the calibration file ({exc})") from None
+        raise HardwareError(HardwareReason.BAD_CALIBRATION, f"{path}: cannot read the calibration file ({exc})") from None
     except tomllib.TOMLDecodeError as exc:
         raise _bad(path, f"not valid TOML ({exc})") from None
     table = data.get("T_base_camera")

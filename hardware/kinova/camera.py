@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.kinova.bridge import Bridge
 from hardware.kinova.units import seconds_from_ros
 from hardware.types import RGBDFrame
@@ -50,7 +50,7 @@ def _rows(msg: dict, topic: str, bytes_per_pixel: int) -> np.ndarray:
     height, width, step = int(msg["height"]), int(msg["width"]), int(msg["step"])
     raw = np.frombuffer(_image_bytes(msg, topic), dtype=np.uint8)
     if step < width * bytes_per_pixel or raw.size < height * step:
-        raise HardwareError("bad_image", f"{topic}: {raw.size} bytes do not hold a {width}x{height} image with step {step}")
+        raise HardwareError(HardwareReason.BAD_IMAGE, f"{topic}: {raw.size} bytes do not hold a {width}x{height} image with step {step}")
     return raw[: height * step].reshape(height, step)[:, : width * bytes_per_pixel]
 
 
@@ -58,7 +58,7 @@ def decode_colour(msg: dict, topic: str) -> np.ndarray:
     """HxWx3 uint8 RGB of a colour sensor_msgs/Image."""
     encoding = msg.get("encoding", "")
     if encoding not in COLOUR_ENCODINGS:
-        raise HardwareError("bad_image", f"{topic}: colour encoding {encoding!r} is not one of {', '.join(COLOUR_ENCODINGS)}")
+        raise HardwareError(HardwareReason.BAD_IMAGE, f"{topic}: colour encoding {encoding!r} is not one of {', '.join(COLOUR_ENCODINGS)}")
     channels, bgr = COLOUR_ENCODINGS[encoding]
     pixels = _rows(msg, topic, channels).reshape(int(msg["height"]), int(msg["width"]), channels)[:, :, :3]
     return np.ascontiguousarray(pixels[:, :, ::-1] if bgr else pixels)
@@ -68,7 +68,7 @@ def decode_depth(msg: dict, topic: str) -> np.ndarray:
     """HxW float32 metres of a depth sensor_msgs/Image."""
     encoding = msg.get("encoding", "")
     if encoding not in DEPTH_ENCODINGS:
-        raise HardwareError("bad_image", f"{topic}: depth encoding {encoding!r} is not one of {', '.join(DEPTH_ENCODINGS)}")
+        raise HardwareError(HardwareReason.BAD_IMAGE, f"{topic}: depth encoding {encoding!r} is not one of {', '.join(DEPTH_ENCODINGS)}")
     dtype, scale = DEPTH_ENCODINGS[encoding]
     dtype = np.dtype(dtype).newbyteorder(">" if msg.get("is_bigendian") else "<")
     rows = _rows(msg, topic, dtype.itemsize)
@@ -124,13 +124,13 @@ class RosCamera:
         try:
             skew = abs(seconds_from_ros(colour[0]["header"]["stamp"]) - seconds_from_ros(depth[0]["header"]["stamp"]))
         except (KeyError, TypeError, ValueError):
-            raise HardwareError("bad_image", f"{self.topics.colour} / {self.topics.depth}: image without a header stamp") from None
+            raise HardwareError(HardwareReason.BAD_IMAGE, f"{self.topics.colour} / {self.topics.depth}: image without a header stamp") from None
         if skew > self.max_skew_s:
             return None
         rgb = decode_colour(colour[0], self.topics.colour)
         metres = decode_depth(depth[0], self.topics.depth)
         if metres.shape != rgb.shape[:2]:
-            raise HardwareError("bad_image", f"depth {metres.shape[1]}x{metres.shape[0]} on {self.topics.depth} is not registered to "
+            raise HardwareError(HardwareReason.BAD_IMAGE, f"depth {metres.shape[1]}x{metres.shape[0]} on {self.topics.depth} is not registered to "
                                              f"colour {rgb.shape[1]}x{rgb.shape[0]} on {self.topics.colour}: publish aligned depth "
                                              f"(realsense2_camera align_depth:=true)")
         return RGBDFrame(rgb=rgb, depth=metres, K=K.copy(), T_base_camera=self.T_base_camera.copy(),

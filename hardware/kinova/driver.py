@@ -11,7 +11,7 @@ from __future__ import annotations
 import threading
 import time
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.kinova.bridge import Bridge, PendingCall
 
 SERVICE_TIMEOUT_S = 2.0  # the driver answers stop/start within milliseconds; seconds mean it is gone
@@ -42,39 +42,41 @@ class DriverNode:
         except HardwareError:
             pass  # the connection is down: the goal cancel / reconnect logic of the arm takes over
 
-    def send_when_ready(self, action, message: dict):
-        """(goal handle, "") once ``message`` is sent on ``action``; (None, "") while ``in/start`` is in flight;
-        (None, "code: detail") when the driver or the connection fails."""
+    def send_when_ready(self, action, message: dict) -> tuple[object | None, HardwareError | None]:
+        """(goal handle, None) once ``message`` is sent on ``action``; (None, None) while ``in/start`` is in flight;
+        (None, the HardwareError) when the driver or the connection fails."""
         try:
             ready, problem = self.ready()
             if ready:
-                return action.send_goal(message), ""
+                return action.send_goal(message), None
         except HardwareError as exc:
-            return None, f"{exc.reason}: {exc}"
+            return None, exc
         return None, problem
 
-    def ready(self) -> tuple[bool, str]:
-        """(True, "") when commands may be sent now; (False, "") while ``in/start`` is in flight; (False, reason) on failure.
+    def ready(self) -> tuple[bool, HardwareError | None]:
+        """(True, None) when commands may be sent now; (False, None) while ``in/start`` is in flight; (False, the
+        HardwareError) on failure.
 
         Starts the ``in/start`` call when the driver was stopped by this adapter.
         """
         with self._lock:
             if not self._stopped:
-                return True, ""
+                return True, None
             if self._start is None:
                 self._start = self.bridge.call_service(self.topic("in/start"))  # HardwareError when disconnected
                 self._start_sent = time.monotonic()
-                return False, ""
+                return False, None
             if self._start.done:
                 if self._start.error is not None:
                     error, self._start = self._start.error, None
-                    return False, f"driver_error: {self.topic('in/start')} failed ({error})"
+                    return False, HardwareError(HardwareReason.DRIVER_ERROR, f"{self.topic('in/start')} failed ({error})")
                 self._stopped, self._start = False, None
-                return True, ""
+                return True, None
             if time.monotonic() - self._start_sent > SERVICE_TIMEOUT_S:
                 self._start = None
-                return False, f"timeout: {self.topic('in/start')} did not answer within {SERVICE_TIMEOUT_S:g} s"
-            return False, ""
+                return False, HardwareError(HardwareReason.TIMEOUT,
+                                            f"{self.topic('in/start')} did not answer within {SERVICE_TIMEOUT_S:g} s")
+            return False, None
 
     def connection_lost(self) -> None:
         """A start call in flight on the old connection will never be answered."""

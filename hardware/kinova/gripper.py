@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from hardware.errors import HardwareError
+from hardware.errors import HardwareError, HardwareReason
 from hardware.kinova.actionlib import ABORTED, PREEMPTED, REJECTED, SUCCEEDED, ActionClient, GoalHandle
 from hardware.kinova.bridge import Bridge
 from hardware.kinova.driver import DriverNode
@@ -50,7 +50,7 @@ class KinovaGripper:
         self._goal: GoalHandle | None = None
         self._commanded_at = 0.0
         self._finished = True
-        self._reason = ""
+        self._problem: HardwareError | None = None  # why the last command ended short
         self._action = ActionClient(bridge, driver.topic("fingers_action/finger_positions"), "kinova_msgs/SetFingersPositionAction")
         bridge.subscribe(self._fingers_topic, "kinova_msgs/FingerPosition", self._finger_position)
         bridge.on_lost(self._connection_lost)
@@ -75,7 +75,7 @@ class KinovaGripper:
         """The latest measured finger positions (driver units, fingers 1 and 2)."""
         with self._lock:
             if self._measured is None:
-                raise HardwareError("timeout", f"no finger positions received on {self._fingers_topic}: is the kinova driver running?")
+                raise HardwareError(HardwareReason.TIMEOUT, f"no finger positions received on {self._fingers_topic}: is the kinova driver running?")
             return self._measured.copy()
 
     # -- commands -----------------------------------------------------------------------------------
@@ -89,16 +89,16 @@ class KinovaGripper:
 
     def _command(self, units: float, closing: bool) -> None:
         if not self._bridge.connected:
-            raise HardwareError("connection_lost", f"gripper command refused: rosbridge at {self._bridge.url} is not connected")
+            raise HardwareError(HardwareReason.CONNECTION_LOST, f"gripper command refused: rosbridge at {self._bridge.url} is not connected")
         with self._lock:
             self._target, self._closing = units, closing
             self._pending_goal = {"fingers": {"finger1": units, "finger2": units, "finger3": 0.0}}
-            self._goal, self._finished, self._reason = None, False, ""
+            self._goal, self._finished, self._problem = None, False, None
             self._commanded_at = time.monotonic()
             self._advance()
 
-    def _finish(self, reason: str = "") -> None:
-        self._finished, self._reason, self._pending_goal = True, reason, None
+    def _finish(self, problem: HardwareError | None = None) -> None:
+        self._finished, self._problem, self._pending_goal = True, problem, None
 
     def _advance(self) -> None:
         """Send after in/start, then follow the goal; caller holds the lock."""
@@ -107,7 +107,7 @@ class KinovaGripper:
         now = time.monotonic()
         if self._pending_goal is not None:
             goal, problem = self._driver.send_when_ready(self._action, self._pending_goal)
-            if problem:
+            if problem is not None:
                 self._finish(problem)
                 return
             if goal is None:
@@ -119,21 +119,24 @@ class KinovaGripper:
                 self._finish()
                 return
         elif goal.state == REJECTED:
-            self._finish(f"goal_rejected: the driver rejected the finger goal ({goal.text or 'no reason given'})")
+            self._finish(HardwareError(HardwareReason.GOAL_REJECTED,
+                                       f"the driver rejected the finger goal ({goal.text or 'no reason given'})"))
             return
         elif goal.state == ABORTED:
-            self._finish(f"driver_error: the driver aborted the finger goal ({goal.text or 'no reason given'})")
+            self._finish(HardwareError(HardwareReason.DRIVER_ERROR,
+                                       f"the driver aborted the finger goal ({goal.text or 'no reason given'})"))
             return
         elif goal.done:
-            self._finish(f"driver_error: the finger goal ended as {goal.state_name}")
+            self._finish(HardwareError(HardwareReason.DRIVER_ERROR, f"the finger goal ended as {goal.state_name}"))
             return
         elif goal.state is None and now - goal.sent_at > ACCEPT_TIMEOUT_S:
             self._cancel_quietly(goal)
-            self._finish(f"timeout: the driver did not accept the finger goal within {ACCEPT_TIMEOUT_S:g} s")
+            self._finish(HardwareError(HardwareReason.TIMEOUT,
+                                       f"the driver did not accept the finger goal within {ACCEPT_TIMEOUT_S:g} s"))
             return
         if now - self._commanded_at > GOAL_TIMEOUT_S:
             self._cancel_quietly(goal)
-            self._finish(f"timeout: the fingers did not finish within {GOAL_TIMEOUT_S:g} s")
+            self._finish(HardwareError(HardwareReason.TIMEOUT, f"the fingers did not finish within {GOAL_TIMEOUT_S:g} s"))
 
     def _cancel_quietly(self, goal: GoalHandle) -> None:
         try:
@@ -148,21 +151,24 @@ class KinovaGripper:
             stale = units is None or time.monotonic() - self._measured_at > STATE_MAX_AGE_S
             opening = float(opening_from_finger_units(float(np.mean(units)))) if units is not None else 0.0
             if not self._bridge.connected:
-                return GripperStatus(opening, moving=False, holds_object=False,
-                                     reason=f"connection_lost: rosbridge at {self._bridge.url} is not connected")
+                return GripperStatus(opening, moving=False, holds_object=False, reason=HardwareReason.CONNECTION_LOST,
+                                     detail=f"rosbridge at {self._bridge.url} is not connected")
             if stale:
-                return GripperStatus(opening, moving=False, holds_object=False,
-                                     reason=f"timeout: no finger positions on {self._fingers_topic} for over {STATE_MAX_AGE_S:g} s")
+                return GripperStatus(opening, moving=False, holds_object=False, reason=HardwareReason.TIMEOUT,
+                                     detail=f"no finger positions on {self._fingers_topic} for over {STATE_MAX_AGE_S:g} s")
             if not self._finished:
                 return GripperStatus(opening, moving=True, holds_object=False)
-            if self._reason:
-                return GripperStatus(opening, moving=False, holds_object=False, reason=self._reason)
+            if self._problem is not None:
+                return GripperStatus(opening, moving=False, holds_object=False, reason=self._problem.reason,
+                                     detail=str(self._problem))
             if not self._closing:
                 return GripperStatus(opening, moving=False, holds_object=False)
             holds = bool(np.all(units < self._target - HOLD_MARGIN_UNITS))
-            return GripperStatus(opening, moving=False, holds_object=holds, reason="" if holds else "closed_empty")
+            return GripperStatus(opening, moving=False, holds_object=holds,
+                                 reason=None if holds else HardwareReason.CLOSED_EMPTY)
 
     def _connection_lost(self) -> None:
         with self._lock:
             if not self._finished:
-                self._finish(f"connection_lost: rosbridge at {self._bridge.url} dropped during the finger motion")
+                self._finish(HardwareError(HardwareReason.CONNECTION_LOST,
+                                           f"rosbridge at {self._bridge.url} dropped during the finger motion"))

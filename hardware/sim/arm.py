@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pybullet
 
+from hardware.errors import HardwareReason
 from hardware.trajectory_check import checked_trajectory, refuse
 from hardware.types import JointLimits, JointTrajectory, MotionState, MotionStatus
 
@@ -49,7 +50,8 @@ class SimArm:
         self._state = MotionState.IDLE
         self._elapsed = 0.0
         self._max_error = 0.0
-        self._reason = ""
+        self._reason: HardwareReason | None = None
+        self._detail = ""
         self._command(self._hold, np.zeros(len(self._joints)))
         world.add_controller(self._control)
 
@@ -66,7 +68,7 @@ class SimArm:
         offset = np.abs(positions[0] - measured)
         if np.any(offset > START_TOLERANCE):
             j = int(np.argmax(offset))
-            refuse("start_mismatch", f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
+            refuse(HardwareReason.START_MISMATCH, f"it starts {offset[j]:.3f} rad away from the measured {self.joint_names[j]} "
                                            f"(tolerance {START_TOLERANCE} rad): plan from arm.joint_positions()")
         if velocities is None:
             velocities = np.gradient(positions, times, axis=0) if len(times) > 1 else np.zeros_like(positions)
@@ -79,17 +81,17 @@ class SimArm:
         self._step = 0
         self._elapsed = 0.0
         self._max_error = 0.0
-        self._reason = ""
+        self._reason, self._detail = None, ""
         self._state = MotionState.MOVING
 
     def status(self) -> MotionStatus:
-        return MotionStatus(self._state, self._elapsed, self._max_error, self._reason)
+        return MotionStatus(self._state, self._elapsed, self._max_error, self._reason, self._detail)
 
     def stop(self) -> None:
         """Hold the measured position from the next control step on."""
         if self._state == MotionState.MOVING:
             self._state = MotionState.STOPPED
-            self._reason = "stopped"
+            self._reason, self._detail = HardwareReason.STOPPED, "halted by stop()"
         self._hold = self.joint_positions()
         self._command(self._hold, np.zeros(len(self._joints)))
 
@@ -117,7 +119,8 @@ class SimArm:
             self._elapsed = self._step * self._world.dt
             if error > FAULT_TRACKING_ERROR:
                 self._state = MotionState.FAULT
-                self._reason = f"tracking_error: {error:.3f} rad behind the trajectory (blocked or collided)"
+                self._reason = HardwareReason.TRACKING_ERROR
+                self._detail = f"{error:.3f} rad behind the trajectory (blocked or collided)"
                 self._hold = self.joint_positions()
                 self._command(self._hold, np.zeros(len(self._joints)))
                 return

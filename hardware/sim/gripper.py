@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 
+from hardware.errors import HardwareReason
 from hardware.robot_description import finger_angle_from_opening, load_description, opening_from_finger_angle
 from hardware.types import GripperStatus
 
@@ -99,11 +100,11 @@ class SimGripper:
         angles = self.finger_angles()
         opening = float(opening_from_finger_angle(float(np.mean(angles))))
         holds = False
-        reason = ""
+        reason = None
         if self._closing and not self._moving:
             stopped_short = float(np.mean(angles)) < self._closed_angle - EMPTY_MARGIN
             holds = stopped_short and self._contact_fingers() == len(self._fingers)
-            reason = "" if holds else "closed_empty"
+            reason = None if holds else HardwareReason.CLOSED_EMPTY
         return GripperStatus(opening=opening, moving=self._moving, holds_object=holds, reason=reason)
 
     def _control(self) -> None:

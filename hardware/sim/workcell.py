@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pybullet
 
-from hardware.errors import HardwareError, SceneError
+from hardware.errors import HardwareError, HardwareReason, SceneError
 from hardware.interfaces import Robot
 from hardware.robot_description import load_description
 from hardware.sim.arm import SimArm
@@ -96,7 +96,7 @@ class SimWorkcell:
                 self.robot_id = pybullet.loadURDF(str(urdf), basePosition=[0, 0, 0], useFixedBase=True,
                                                   flags=pybullet.URDF_USE_INERTIA_FROM_FILE, physicsClientId=self.client)
             except pybullet.error as exc:
-                raise HardwareError("bad_urdf", f"{d.urdf_path}: pybullet cannot load the robot URDF ({exc})") from exc
+                raise HardwareError(HardwareReason.BAD_URDF, f"{d.urdf_path}: pybullet cannot load the robot URDF ({exc})") from exc
         joints, links = {}, {}
         for index in range(pybullet.getNumJoints(self.robot_id, physicsClientId=self.client)):
             info = pybullet.getJointInfo(self.robot_id, index, physicsClientId=self.client)
@@ -104,7 +104,7 @@ class SimWorkcell:
             links[info[12].decode()] = index
         missing = [n for n in d.arm_joints + d.finger_joints + d.finger_tip_joints if n not in joints]
         if missing or d.end_effector_frame not in links:
-            raise HardwareError("bad_urdf", f"{d.urdf_path}: joints/links missing from the URDF: {', '.join(missing or [d.end_effector_frame])}")
+            raise HardwareError(HardwareReason.BAD_URDF, f"{d.urdf_path}: joints/links missing from the URDF: {', '.join(missing or [d.end_effector_frame])}")
         self.end_effector_link = links[d.end_effector_frame]
         arm_info = [joints[n][1] for n in d.arm_joints]
         urdf_text = d.urdf_text()

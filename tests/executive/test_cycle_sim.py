@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from hardware.errors import HardwareReason
 from hardware.robot_description import load_description
 from hardware.types import GripperStatus, MotionState, RGBDFrame
 from motion.errors import PlanningError
@@ -52,7 +53,7 @@ def test_click_cycle_stage_order_and_blackboard(make_harness):
     # The place pose puts the object's centre, not the tool, over the drop zone.
     placed_centre = plan.T_base_place[:2, 3] + (pose.target_center - pose.position)[:2]
     np.testing.assert_allclose(placed_centre, h.stack.planner.config.place[:2], atol=1e-6)
-    assert after["Place"]["/reason"] == ""
+    assert after["Place"]["/reason"] is None
     # The result carries both grasps in pixels and the base frame, and per-stage timings.
     assert result["raw_grasp"]["pixels"]["u"] == pytest.approx(candidates[0].center[0])
     assert {"x", "y", "z", "yaw", "opening"} <= set(result["corrected_grasp"]["base"])
@@ -149,7 +150,7 @@ class SlippingGripper:
         status = self.gripper.status()
         if self.slips > 0 and status.holds_object:
             self.reported = True
-            return replace(status, holds_object=False, reason="injected: slipped")
+            return replace(status, holds_object=False, reason=HardwareReason.CLOSED_EMPTY, detail="injected: slipped")
         return status
 
     def open(self, width=None):

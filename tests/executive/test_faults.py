@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hardware.errors import HardwareReason
 from hardware.types import MotionState, MotionStatus
 from motion.errors import PlanningError
 
@@ -90,7 +91,8 @@ class FaultingArm(Fault):
                 and self.now() - self.started > self.duration / 3:
             self.faults += 1
             self.started = None
-            return MotionStatus(MotionState.FAULT, status.elapsed, status.max_tracking_error, "driver_error: injected abort")
+            return MotionStatus(MotionState.FAULT, status.elapsed, status.max_tracking_error, HardwareReason.DRIVER_ERROR,
+                                "injected abort")
         return status
 
 

@@ -38,7 +38,13 @@ from concurrent.futures import Future
 import numpy as np
 
 from hardware.errors import HardwareError
-from hardware.kinova.units import closed_finger_units, finger_angle_from_units, finger_units_from_angle, ros_duration, seconds_from_ros
+from hardware.kinova.units import (
+    closed_finger_units,
+    finger_angle_from_units,
+    finger_units_from_angle,
+    ros_duration,
+    seconds_from_ros,
+)
 from hardware.robot_description import opening_from_finger_angle
 from hardware.sim import SimWorkcell
 from hardware.types import JointTrajectory, MotionState
@@ -447,7 +453,8 @@ class RosbridgeSimServer:
                 self._trajectory.finish(active, SUCCEEDED, "", {"error_code": 0, "error_string": ""})
                 self._active_trajectory = None
             elif state.state in (MotionState.FAULT, MotionState.STOPPED):
-                self._trajectory.finish(active, ABORTED, state.reason, {"error_code": -4, "error_string": state.reason})
+                text = f"{state.reason}: {state.detail}"
+                self._trajectory.finish(active, ABORTED, text, {"error_code": -4, "error_string": text})
                 self._active_trajectory = None
         fingers = self._active_fingers
         if fingers is not None and self.cell.world.now() - self._finger_commanded_at > 0.1:

@@ -128,7 +128,7 @@ def test_driver_rejecting_a_goal_is_a_fault_with_its_reason(server, robot):
     robot.arm.execute(line(robot.arm, 0, 0.1, duration=1.0))
     status = finish(robot.arm)
     assert status.state == MotionState.FAULT
-    assert status.reason.startswith("goal_rejected") and "goal violates the workspace" in status.reason
+    assert status.reason.startswith("goal_rejected") and "goal violates the workspace" in status.detail
 
 
 def test_a_goal_the_driver_never_answers_times_out(server, robot):
@@ -161,7 +161,7 @@ def test_gripper_open_close_and_holds(server, robot):
         time.sleep(0.15)  # the 20 Hz joint angles catch up with the end of the motion
     gripper.close()
     status = settle_gripper(gripper)
-    assert status.holds_object and status.reason == ""
+    assert status.holds_object and status.reason is None
     assert 0.03 < status.opening < 0.08  # stopped on the 5.6 cm box
     gripper.open()
     assert not settle_gripper(gripper).holds_object
