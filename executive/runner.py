@@ -121,10 +121,9 @@ class Runner:
             self.stack.robot.arm.stop()
             print(f"executive: internal error in the tree: {bug_line(exc)}", file=sys.stderr)
             self.tree.root.stop(py_trees.common.Status.INVALID)
-            current, cycle = self.stack.instructions.current, self.stack.cycle
+            current = self.stack.instructions.current
             if current is not None:
-                self._result_without_cycle(current, CycleReason.INTERNAL_ERROR, bug_line(exc), cycle.attempts if cycle else 0)
-            self.stack.cycle = None
+                self._result_without_cycle(current, CycleReason.INTERNAL_ERROR, bug_line(exc))
 
     @property
     def finished(self) -> bool:
@@ -221,11 +220,11 @@ class Runner:
         text = line.decode("utf-8", "replace") if isinstance(line, bytes) else str(line)
         return self._ack(client, accepted=False, reason=reason, message=message, line=text[:200].strip())
 
-    def _result_without_cycle(self, instruction, reason: CycleReason, message: str, attempts: int = 0) -> None:
-        self.stack.events.emit(
-            "result", to=instruction.client, id=instruction.id, success=False, reason=reason, message=message,
-            instruction=instruction.describe(), attempts=attempts,
-        )
+    def _result_without_cycle(self, instruction, reason: CycleReason, message: str) -> None:
+        """The result of an instruction whose cycle did not get to report: withdrawn before it began, or ended
+        by an interrupt or a bug (then with what its events said so far)."""
+        fields = self.stack.results.result(instruction, False, self.stack.robot.now(), (reason, message))
+        self.stack.events.emit("result", to=instruction.client, **fields)
         self.stack.instructions.finish(instruction.id)
 
     def handle_line(self, line: str | bytes, client: str) -> None:

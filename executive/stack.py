@@ -17,31 +17,8 @@ import numpy as np
 from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED
 from executive.events import EventLog
 from executive.instructions import InstructionQueue
+from executive.results import CycleResults
 from hardware.interfaces import Robot
-
-
-@dataclass
-class CycleRecord:
-    """What one cycle did, for its result event and its image: filled in by the leaves."""
-
-    instruction_id: int
-    started: float  # robot clock, s
-    attempts: int = 0
-    frame: Any = None  # RGBDFrame of the latest perception
-    mask: Any = None  # TargetMask
-    target_colour: Any = None  # perception.appearance colour signature of that mask, to follow the target on a retry
-    raw_grasp: Any = None  # Grasp2D from the network, before correction
-    raw_pose: Any = None  # GraspPose of the raw grasp, when lifted
-    corrected_grasp: Any = None  # Grasp2D after correction (None: correction not used or degenerate)
-    corrected_pose: Any = None
-    failed_grasps: list = field(default_factory=list)  # Grasp2D (raw and executed) of attempts that did not hold
-    correction_reasons: list = field(default_factory=list)  # per candidate: CorrectionResult.reason or repeats_failed_grasp
-    reason: str = ""  # the latest failure's reason code and message
-    message: str = ""
-    timings_ms: dict = field(default_factory=dict)  # stage -> wall ms, summed over retries
-
-    def add_time(self, stage: str, ms: float) -> None:
-        self.timings_ms[stage] = self.timings_ms.get(stage, 0.0) + ms
 
 
 @dataclass
@@ -63,7 +40,7 @@ class Stack:
     instructions: InstructionQueue = field(default_factory=InstructionQueue)
     events: EventLog = field(default_factory=EventLog)
     worker: ThreadPoolExecutor = field(default_factory=lambda: ThreadPoolExecutor(1, thread_name_prefix="stage-worker"))
-    cycle: CycleRecord | None = None
+    results: CycleResults = field(default_factory=CycleResults)  # the running cycle's result, from its events
     image_dir: Path | None = None
     categories: tuple[str, ...] = ()
     image_size: tuple[int, int] = (640, 480)  # (width, height) of the camera image
@@ -72,6 +49,7 @@ class Stack:
 
     def __post_init__(self) -> None:
         self.events.clock = self.robot.now
+        self.events.listeners.append(self.results)
         self._pending: set[Future] = set()
 
     def submit(self, fn: Callable, *args: Any) -> Future:

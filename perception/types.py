@@ -40,6 +40,19 @@ class TargetMask:
 
 
 @dataclass(frozen=True)
+class TargetSighting:
+    """Where a clicked target was last seen and what it looked like (perception.appearance's colour
+    signature): what a retried click follows when the object has moved. ``TargetSighting()``: not seen."""
+
+    mask: TargetMask | None = None
+    colour: np.ndarray | None = None
+
+    @property
+    def seen(self) -> bool:
+        return self.mask is not None and self.colour is not None
+
+
+@dataclass(frozen=True)
 class GraspPose:
     """A top-down grasp in the robot base frame.
 

@@ -12,24 +12,31 @@
                      open, retreat, then the attempt fails and is retried
   Failures that a retry cannot fix (a click on the table, a category that is
   not in view) end the cycle at once. Every failure's reason code is on the
-  blackboard at /reason; the result reports it.
+  blackboard at /reason, where the recovery nodes read it.
+
+  What a retry needs flows through the ports: the grasps that failed in this
+  cycle ({failed_grasps}, which GraspVerify extends) and where a clicked
+  target was last seen ({sighting}); AwaitInstruction empties both when a
+  cycle starts. The result is assembled from the stages' events.
 -->
 <root BTCPP_format="4" main_tree_to_execute="GraspCycle">
   <BehaviorTree ID="GraspCycle">
     <Sequence name="Cycle" memory="true">
-      <AwaitInstruction name="AwaitInstruction" instruction="{instruction}"/>
+      <AwaitInstruction name="AwaitInstruction" instruction="{instruction}" failed_grasps="{failed_grasps}"
+                        sighting="{sighting}"/>
       <Fallback name="RunOrReportFailure" memory="true">
         <Sequence name="RunAndReport" memory="true">
           <Parallel name="CancelGuard" policy="success_on_one">
             <UntilCancelled name="UntilCancelled" instruction="{instruction}"/>
             <BoundedRetry name="Attempts" attempts="3"
                           give_up_on="no_object_at_point,target_not_found,unknown_category,bad_prompt">
-              <SubTree ID="Attempt" name="Attempt" instruction="{instruction}"/>
+              <SubTree ID="Attempt" name="Attempt" instruction="{instruction}" failed_grasps="{failed_grasps}"
+                       sighting="{sighting}" frame="{frame}" mask="{mask}"/>
             </BoundedRetry>
           </Parallel>
-          <ReportResult name="ReportSuccess" instruction="{instruction}" success="true"/>
+          <ReportResult name="ReportSuccess" instruction="{instruction}" success="true" frame="{frame}" mask="{mask}"/>
         </Sequence>
-        <ReportResult name="ReportFailure" instruction="{instruction}" success="false"/>
+        <ReportResult name="ReportFailure" instruction="{instruction}" success="false" frame="{frame}" mask="{mask}"/>
       </Fallback>
     </Sequence>
   </BehaviorTree>
@@ -43,13 +50,15 @@
         <Perceive name="Perceive" frame="{frame}" maps="{maps}"/>
       </Retry>
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
+                    failed_grasps="{failed_grasps}" seen_before="{sighting}" seen="{sighting}"
                     mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}"/>
       <RecoveryNode name="PlanOrNextCandidate" retries="4"
                     recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked,bad_grasp">
         <Sequence name="PoseAndPlan" memory="true">
           <Fallback name="CorrectOrRaw" memory="true">
             <CorrectPose name="CorrectPose" frame="{frame}" mask="{mask}" candidates="{candidates}"
-                         candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>
+                         candidate_index="{candidate_index}" failed_grasps="{failed_grasps}"
+                         raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>
             <UseRawGrasp name="RawGrasp" frame="{frame}" mask="{mask}" candidates="{candidates}"
                          candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>
           </Fallback>
@@ -60,7 +69,8 @@
       <Execute name="Pick" plan="{plan}" phase="pick"/>
       <Execute name="Lift" plan="{plan}" phase="lift"/>
       <Fallback name="VerifyOrRelease" memory="true">
-        <GraspVerify name="GraspVerify" settle_s="2.0"/>
+        <GraspVerify name="GraspVerify" settle_s="2.0" raw_grasp="{raw_grasp}" grasp="{grasp}"
+                     failed_before="{failed_grasps}" failed_after="{failed_grasps}"/>
         <SuccessIsFailure name="ReleaseThenRetry">
           <Sequence name="Release" memory="true">
             <OpenGripper name="Drop"/>
@@ -75,6 +85,8 @@
   <TreeNodesModel>
     <Action ID="AwaitInstruction">
       <output_port name="instruction" type="Instruction">the instruction this cycle serves</output_port>
+      <output_port name="failed_grasps" type="tuple">Grasp2D that failed in this cycle: none yet</output_port>
+      <output_port name="sighting" type="TargetSighting">where the target was last seen: nowhere yet</output_port>
     </Action>
     <Decorator ID="BoundedRetry">
       <input_port name="attempts" default="3"/>
@@ -85,6 +97,7 @@
       <input_port name="mask" type="TargetMask"></input_port>
       <input_port name="candidates" type="list"></input_port>
       <input_port name="candidate_index" type="int"></input_port>
+      <input_port name="failed_grasps" type="tuple">Grasp2D that failed in this cycle</input_port>
       <output_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</output_port>
       <output_port name="grasp" type="Grasp2D">the grasp to execute (corrected or raw)</output_port>
       <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
@@ -100,6 +113,10 @@
       <input_port name="settle_s" type="float" default="0.3">robot seconds to wait before checking</input_port>
       <input_port name="min_opening" type="float" default="0.004">m; a closer grip holds nothing</input_port>
       <input_port name="timeout_s" type="float" default="2.0">robot seconds to wait for the fingers to rest</input_port>
+      <input_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</input_port>
+      <input_port name="grasp" type="Grasp2D">the grasp executed (corrected or raw)</input_port>
+      <input_port name="failed_before" type="tuple">Grasp2D that failed earlier in this cycle</input_port>
+      <output_port name="failed_after" type="tuple">those, and this grasp if it failed</output_port>
     </Action>
     <Action ID="NextCandidate">
       <input_port name="candidates" type="list"></input_port>
@@ -123,6 +140,8 @@
     <Action ID="ReportResult">
       <input_port name="instruction" type="Instruction"></input_port>
       <input_port name="success" type="bool" default="True">whether this branch reports a success</input_port>
+      <input_port name="frame" type="RGBDFrame">the latest frame, drawn with --save-images</input_port>
+      <input_port name="mask" type="TargetMask">the latest target mask, drawn with it</input_port>
     </Action>
     <Action ID="Retreat">
       <input_port name="distance" type="float" default="0.1">m, straight up</input_port>
@@ -131,11 +150,14 @@
       <input_port name="instruction" type="Instruction"></input_port>
       <input_port name="frame" type="RGBDFrame"></input_port>
       <input_port name="maps" type="GraspMaps"></input_port>
+      <input_port name="failed_grasps" type="tuple">Grasp2D that failed in this cycle: tried last</input_port>
+      <input_port name="seen_before" type="TargetSighting">where a clicked target was last seen</input_port>
       <input_port name="k" type="int" default="5">grasp candidates to keep</input_port>
       <input_port name="search_radius_m" type="float" default="0.25">on a retry, how far from its last place a clicked target is looked for</input_port>
       <output_port name="mask" type="TargetMask"></output_port>
       <output_port name="candidates" type="list">Grasp2D candidates inside the mask, best first</output_port>
       <output_port name="candidate_index" type="int">the candidate being tried</output_port>
+      <output_port name="seen" type="TargetSighting">where the clicked target is seen now</output_port>
     </Action>
     <Action ID="UntilCancelled">
       <input_port name="instruction" type="Instruction"></input_port>

@@ -6,22 +6,28 @@ from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour
 from executive.instructions import Instruction
-from executive.stack import CycleRecord
+from perception.types import TargetSighting
 
 
 class AwaitInstruction(StageBehaviour):
-    """RUNNING until an instruction is queued; then starts its cycle record and outputs it."""
+    """RUNNING until an instruction is queued; then starts its cycle: outputs the instruction and the cycle's
+    empty memory (no grasp has failed, the target has not been seen)."""
 
     INPUT_PORTS: dict = {}
-    OUTPUT_PORTS = {"instruction": PortInformation(Instruction, description="the instruction this cycle serves")}
+    OUTPUT_PORTS = {
+        "instruction": PortInformation(Instruction, description="the instruction this cycle serves"),
+        "failed_grasps": PortInformation(tuple, description="Grasp2D that failed in this cycle: none yet"),
+        "sighting": PortInformation(TargetSighting, description="where the target was last seen: nowhere yet"),
+    }
 
     def update(self) -> Status:
         instruction = self.stack.instructions.take_next()
         if instruction is None:
             return Status.RUNNING
-        self.stack.cycle = CycleRecord(instruction_id=instruction.id, started=self.stack.robot.now())
         self._reason_board.set(None)
         self._set_output("instruction", instruction)
+        self._set_output("failed_grasps", ())
+        self._set_output("sighting", TargetSighting())
         self.stack.events.emit("cycle", id=instruction.id, status="started", **instruction.describe())
         return Status.SUCCESS
 

@@ -7,8 +7,10 @@ Conventions the leaves follow (py_trees idioms):
 - ``setup(stack=...)`` receives the :class:`executive.stack.Stack`.
 - ``initialise`` starts work (a worker job or a command to the robot),
   ``update`` polls and returns at once, ``terminate(INVALID)`` cancels.
-- A FAILURE always writes a snake_case reason code to the blackboard key
-  ``/reason`` (recoveries and the result read it) and to the cycle record.
+- A FAILURE writes its reason code (a registry member) to the blackboard key
+  ``/reason``, which the recovery nodes read, and to the stage's end event.
+- What a leaf wants in the cycle's result it puts in its stage's end event
+  (``report``); executive.results assembles the result from those events.
 """
 from __future__ import annotations
 
@@ -74,6 +76,7 @@ class StageBehaviour(BehaviourWithPorts):
         self._future: Future | None = None
         self._t0_wall: float | None = None
         self._t0_robot = 0.0
+        self._report: dict[str, Any] = {}
         self.label = stage_label(name)
 
     def setup(self, **kwargs: Any) -> None:
@@ -87,9 +90,11 @@ class StageBehaviour(BehaviourWithPorts):
         self.reason, self.message = reason, message or reason
         self._reason_board.set(reason)
         self.feedback_message = f"{reason}: {self.message}"
-        if self.stack is not None and self.stack.cycle is not None:
-            self.stack.cycle.reason, self.stack.cycle.message = reason, self.message
         return Status.FAILURE
+
+    def report(self, **fields: Any) -> None:
+        """Fields for this stage's end event (JSON-able), where the cycle's result takes them from."""
+        self._report.update(fields)
 
     # -- non-blocking work --------------------------------------------------------------------
     def start_work(self, fn: Callable, *args: Any) -> None:
@@ -130,6 +135,7 @@ class StageBehaviour(BehaviourWithPorts):
     def tick(self):
         if self.status != Status.RUNNING:
             self.reason = self.message = ""
+            self._report = {}
             self._begin_stage()
         yield from super().tick()
 
@@ -163,6 +169,4 @@ class StageBehaviour(BehaviourWithPorts):
         if status == Status.FAILURE:
             fields["reason"] = self.reason
             fields["message"] = self.message
-        if self.stack.cycle is not None:
-            self.stack.cycle.add_time(self.label, wall_ms)
-        self.stack.events.emit("stage", **fields)
+        self.stack.events.emit("stage", **fields, **self._report)

@@ -88,7 +88,7 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
     """Runs its child again after a failure, up to ``attempts`` runs in all, unless the
     failure's reason is in ``give_up_on`` (retrying would fail the same way).
 
-    Records the attempt number in the stack's cycle record for the result.
+    Each attempt it starts is an ``attempt`` event (instruction id, attempt number), which the result counts.
     """
 
     INPUT_PORTS: dict = {}
@@ -109,11 +109,12 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
 
     def initialise(self) -> None:
         self.failures = 0
-        self._record_attempt()
+        self._announce_attempt()
 
-    def _record_attempt(self) -> None:
-        if self.stack is not None and self.stack.cycle is not None:
-            self.stack.cycle.attempts = self.failures + 1
+    def _announce_attempt(self) -> None:
+        current = self.stack.instructions.current if self.stack is not None else None
+        if current is not None:
+            self.stack.events.emit("attempt", id=current.id, attempt=self.failures + 1)
 
     def _withdrawn(self) -> bool:
         """The instruction was cancelled or stopped: its attempt failed for that, and is not retried."""
@@ -127,5 +128,5 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
         self.failures += 1
         if self.failures >= self.attempts or self._reason.get() in self.give_up_on or self._withdrawn():
             return Status.FAILURE
-        self._record_attempt()
+        self._announce_attempt()
         return Status.RUNNING

@@ -12,6 +12,7 @@ from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour, StageError
 from executive.errors import CycleReason
+from executive.events import grasp_record
 from hardware.types import RGBDFrame
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
@@ -68,11 +69,11 @@ class _PoseStage(StageBehaviour):
 
 class CorrectPose(_PoseStage):
     """Fails with the correction's reason when it is degenerate (no correction made), or with
-    ``repeats_failed_grasp`` when the corrected grasp is one that already failed in this cycle, so the raw
-    grasp can take over."""
+    ``repeats_failed_grasp`` when the corrected grasp is one of ``failed_grasps``, so the raw grasp can
+    take over. Its end event carries the correction's outcome and both grasps, for the result."""
 
     STAGE = "correct_pose"
-    INPUT_PORTS = _INPUTS
+    INPUT_PORTS = {**_INPUTS, "failed_grasps": PortInformation(tuple, description="Grasp2D that failed in this cycle")}
     OUTPUT_PORTS = _OUTPUTS
 
     def _params(self, raw: Grasp2D, frame: RGBDFrame, mask: TargetMask) -> CorrectionParams:
@@ -97,18 +98,14 @@ class CorrectPose(_PoseStage):
 
     def _finish(self, outcome) -> Status:
         result, pose, raw_pose = outcome
-        cycle = self.stack.cycle
         # Different candidates often correct to the same centroid: after that grasp failed, the network's own
         # grasp gets its chance.
-        repeated = pose is not None and cycle is not None and repeats(result.grasp, cycle.failed_grasps)
+        repeated = pose is not None and repeats(result.grasp, list(self.get_input("failed_grasps")))
         reason = CycleReason.REPEATS_FAILED_GRASP if repeated else result.reason
-        if cycle is not None:
-            cycle.raw_grasp, cycle.raw_pose = self._raw, raw_pose
-            cycle.correction_reasons.append(reason)
+        self.report(correction=reason, raw_grasp=grasp_record(self._raw, raw_pose))
         if pose is None or repeated:
             return self.fail(reason or CycleReason.CORRECTION_DEGENERATE, f"grasp correction not applied: {reason}")
-        if cycle is not None:
-            cycle.corrected_grasp, cycle.corrected_pose = result.grasp, pose
+        self.report(corrected_grasp=grasp_record(result.grasp, pose))
         self._write(result.grasp, pose)
         return Status.SUCCESS
 
@@ -124,9 +121,6 @@ class UseRawGrasp(_PoseStage):
         return self._lift(raw, frame, mask)
 
     def _finish(self, pose: GraspPose) -> Status:
-        cycle = self.stack.cycle
-        if cycle is not None:
-            cycle.raw_grasp, cycle.raw_pose = self._raw, pose
-            cycle.corrected_grasp = cycle.corrected_pose = None
+        self.report(raw_grasp=grasp_record(self._raw, pose), corrected_grasp=None)
         self._write(self._raw, pose)
         return Status.SUCCESS

@@ -7,16 +7,14 @@ from py_trees.ports import PortInformation
 from executive.behaviours.base import StageBehaviour
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
 from executive.errors import CycleReason
-from motion.planning import PickPlacePlan
-
-PHASES = ("pick", "lift", "place")
+from motion.planning import PHASES, PickPlacePlan
 
 
 class Execute(StageBehaviour):
     """Starts each step's trajectory (``arm.execute``) or gripper command and polls it until done.
 
     Pre-empted (terminate INVALID), it stops the arm at once. Fails with the
-    arm's reason (``motion_fault``, ``motion_stopped``, ``motion_timeout`` ...).
+    arm's reason (``tracking_error``, ``driver_error``, ``stopped``, ``motion_timeout`` ...).
     """
 
     STAGE = "execute"

@@ -7,6 +7,7 @@ from py_trees.ports import PortInformation
 from executive.behaviours.base import StageBehaviour
 from executive.behaviours.ports import NumberPort
 from executive.errors import CycleReason
+from perception.types import Grasp2D
 
 
 class GraspVerify(StageBehaviour):
@@ -14,7 +15,9 @@ class GraspVerify(StageBehaviour):
     fingers to come to rest (at most ``timeout_s``), then asks the gripper.
 
     Fails with ``empty_grasp`` (fingers closed on nothing), ``grasp_slipped``
-    (no longer holding) or ``gripper_unsettled`` (the fingers never came to rest).
+    (no longer holding) or ``gripper_unsettled`` (the fingers never came to rest); then the grasp it
+    verified (the candidate and what was executed of it) joins ``failed_grasps``, which the next attempt
+    tries last.
     """
 
     STAGE = "grasp_verify"
@@ -23,16 +26,20 @@ class GraspVerify(StageBehaviour):
         "min_opening": NumberPort(float, description="m; a closer grip holds nothing", default_value=0.004, low=0.0, high=0.1),
         "timeout_s": NumberPort(float, description="robot seconds to wait for the fingers to rest", default_value=2.0,
                                low=0.1, high=60.0),
+        "raw_grasp": PortInformation(Grasp2D, description="the candidate as the network proposed it"),
+        "grasp": PortInformation(Grasp2D, description="the grasp executed (corrected or raw)"),
+        "failed_before": PortInformation(tuple, description="Grasp2D that failed earlier in this cycle"),
     }
-    OUTPUT_PORTS: dict = {}
+    OUTPUT_PORTS = {"failed_after": PortInformation(tuple, description="those, and this grasp if it failed")}
 
     def initialise(self) -> None:
         self._t0 = self.stack.robot.now()
 
-    def fail(self, reason: str, message: str = "") -> Status:
-        cycle = self.stack.cycle
-        if cycle is not None:  # the next attempt tries these last (SelectTarget, CorrectPose)
-            cycle.failed_grasps += [g for g in (cycle.raw_grasp, cycle.corrected_grasp) if g is not None]
+    def fail(self, reason: CycleReason, message: str = "") -> Status:
+        tried = [self.get_input("raw_grasp")]
+        if self.get_input("grasp") != tried[0]:
+            tried.append(self.get_input("grasp"))
+        self._set_output("failed_after", tuple(self.get_input("failed_before")) + tuple(tried))
         return super().fail(reason, message)
 
     def update(self) -> Status:

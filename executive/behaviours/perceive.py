@@ -36,6 +36,4 @@ class Perceive(StageBehaviour):
             return self.fail(exc.reason, str(exc))
         self._set_output("frame", self._frame)
         self._set_output("maps", maps)
-        if self.stack.cycle is not None:
-            self.stack.cycle.frame = self._frame
         return Status.SUCCESS

@@ -2,54 +2,51 @@
 from __future__ import annotations
 
 from py_trees.common import Status
-from py_trees.ports import PortInformation
+from py_trees.ports import NoDataAvailable, PortInformation
 
 from executive.behaviours.base import StageBehaviour
-from executive.errors import CycleReason
-from executive.events import grasp_record
 from executive.images import save_cycle_image
 from executive.instructions import Instruction
+from executive.results import grasp_from_record
+from hardware.types import RGBDFrame
+from perception.types import TargetMask
 
 
 class ReportResult(StageBehaviour):
-    """Emits ``result`` with success, reason (the blackboard's ``/reason`` on failure), grasps and timings."""
+    """Emits ``result``: success, and on failure the reason (a withdrawal, else the last failed stage's), the
+    grasps, corrections and timings that the cycle's events gave (executive.results).
+
+    With --save-images it also draws the cycle's ``frame`` and ``mask`` (when this cycle produced them)
+    with the raw and corrected grasps.
+    """
 
     INPUT_PORTS = {
         "instruction": PortInformation(Instruction),
         "success": PortInformation(bool, description="whether this branch reports a success", default_value=True),
+        "frame": PortInformation(RGBDFrame, required=False, description="the latest frame, drawn with --save-images"),
+        "mask": PortInformation(TargetMask, required=False, description="the latest target mask, drawn with it"),
     }
     OUTPUT_PORTS: dict = {}
 
     def update(self) -> Status:
         instruction = self.get_input("instruction")
-        success = self.get_input("success")
-        cycle = self.stack.cycle
-        reason = "" if success else (self._reason_board.get() or CycleReason.FAILED)
-        fields = {
-            "id": instruction.id,
-            "success": success,
-            "reason": reason,
-            "instruction": instruction.describe(),
-        }
-        if cycle is not None:
-            if not success and cycle.reason == reason:
-                fields["message"] = cycle.message
-            fields.update(
-                attempts=cycle.attempts,
-                raw_grasp=grasp_record(cycle.raw_grasp, cycle.raw_pose),
-                corrected_grasp=grasp_record(cycle.corrected_grasp, cycle.corrected_pose),
-                corrections=cycle.correction_reasons,
-                timings_ms={stage: round(ms, 3) for stage, ms in cycle.timings_ms.items()},
-                robot_s=round(self.stack.robot.now() - cycle.started, 4),
-            )
-            if self.stack.image_dir is not None and cycle.frame is not None:
-                mask = cycle.mask.mask if cycle.mask is not None else None
-                fields["image"] = str(
-                    save_cycle_image(
-                        self.stack.image_dir, instruction.id, cycle.frame.rgb, mask, cycle.raw_grasp, cycle.corrected_grasp
-                    )
-                )
+        withdrawn = self.stack.instructions.cancel_reason(instruction.id)
+        failure = (withdrawn, f"instruction {instruction.id} was withdrawn ({withdrawn})") if withdrawn else None
+        summary = self.stack.results.summary_of(instruction.id)
+        fields = self.stack.results.result(instruction, self.get_input("success"), self.stack.robot.now(), failure)
+        if self.stack.image_dir is not None and summary is not None and summary.perceived:
+            mask = self._optional("mask") if summary.targeted else None
+            fields["image"] = str(save_cycle_image(
+                self.stack.image_dir, instruction.id, self._optional("frame").rgb,
+                mask.mask if mask is not None else None,
+                grasp_from_record(summary.raw_grasp), grasp_from_record(summary.corrected_grasp),
+            ))
         self.stack.events.emit("result", to=instruction.client, **fields)
         self.stack.instructions.finish(instruction.id)
-        self.stack.cycle = None
         return Status.SUCCESS
+
+    def _optional(self, port: str):
+        try:
+            return self.get_input(port)
+        except NoDataAvailable:
+            return None

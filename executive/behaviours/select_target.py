@@ -16,7 +16,7 @@ from perception.lift import pixels_for_distance
 from perception.preprocess import CropTransform
 from perception.segmentation import BoxPrompt, PointPrompt
 from perception.selection import select_grasps, tried_last
-from perception.types import GraspMaps, TargetMask
+from perception.types import GraspMaps, TargetMask, TargetSighting
 
 TARGET_CROP_MARGIN_PX = 8  # the target's outline needs context around it for the network's maps
 MIN_FOLLOWED_AREA = 0.2  # of the pixels it had when last seen: a dropped object may lie on its side, but not vanish
@@ -38,7 +38,7 @@ def search_points(centre: tuple[float, float], radius_px: float, width: int, hei
 class SelectTarget(StageBehaviour):
     """Outputs the target mask, up to ``k`` grasp candidates inside it (best first) and candidate index 0.
 
-    Candidates that repeat a grasp which already failed in this cycle come last.
+    Candidates that repeat a grasp which already failed in this cycle (``failed_grasps``) come last.
 
     Fails with the perception reason: ``no_object_at_point`` (a click on the
     table), ``target_not_found`` (category not detected), or
@@ -49,7 +49,8 @@ class SelectTarget(StageBehaviour):
     click misses, or lands on an object of other colours (the one the target
     lay on), the target is looked for around where it was last seen (the
     previous mask's centroid, within ``search_radius_m``), nearest first, as
-    the object of the colours it had; when it is not there the cycle ends with
+    the object of the colours it had (``seen_before``, which this leaf writes
+    as ``seen``); when it is not there the cycle ends with
     ``no_object_at_point`` rather than grasp another object.
     """
 
@@ -58,6 +59,8 @@ class SelectTarget(StageBehaviour):
         "instruction": PortInformation(Instruction),
         "frame": PortInformation(RGBDFrame),
         "maps": PortInformation(GraspMaps),
+        "failed_grasps": PortInformation(tuple, description="Grasp2D that failed in this cycle: tried last"),
+        "seen_before": PortInformation(TargetSighting, description="where a clicked target was last seen"),
         "k": NumberPort(int, description="grasp candidates to keep", default_value=5, low=1, high=50),
         "search_radius_m": NumberPort(
             float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.25,
@@ -68,15 +71,15 @@ class SelectTarget(StageBehaviour):
         "mask": PortInformation(TargetMask),
         "candidates": PortInformation(list, description="Grasp2D candidates inside the mask, best first"),
         "candidate_index": PortInformation(int, description="the candidate being tried"),
+        "seen": PortInformation(TargetSighting, description="where the clicked target is seen now"),
     }
 
     def initialise(self) -> None:
-        cycle = self.stack.cycle
+        seen = self.get_input("seen_before")
         self.start_work(
             self._select, self.get_input("instruction"), self.get_input("frame"), self.get_input("maps"),
-            self.get_input("k"), cycle.mask if cycle is not None else None,
-            cycle.target_colour if cycle is not None else None,
-            list(cycle.failed_grasps) if cycle is not None else [],
+            self.get_input("k"), seen.mask, seen.colour,
+            list(self.get_input("failed_grasps")),
         )
 
     def _select(self, instruction: Instruction, frame: RGBDFrame, maps: GraspMaps, k: int, last_seen: TargetMask | None,
@@ -89,7 +92,7 @@ class SelectTarget(StageBehaviour):
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
         # Only a retried click needs to recognise its object; a category is detected again.
         follow = instruction.op == "click" and mask.mask.any()
-        return mask, colour_signature(frame, mask.mask) if follow else None, candidates
+        return mask, TargetSighting(mask, colour_signature(frame, mask.mask)) if follow else TargetSighting(), candidates
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
         """``maps`` when the network's view held the whole target, else the network again on a crop of the
@@ -151,11 +154,10 @@ class SelectTarget(StageBehaviour):
         if not self.work_done():
             return Status.RUNNING
         try:
-            mask, colour, candidates = self.work_result()
+            mask, seen, candidates = self.work_result()
         except StageError as exc:
             return self.fail(exc.reason, str(exc))
-        if self.stack.cycle is not None:
-            self.stack.cycle.mask, self.stack.cycle.target_colour = mask, colour
+        self._set_output("seen", seen)  # also when it fails: a retry follows the target from here
         if not candidates:
             return self.fail(PerceptionReason.NO_GRASP_IN_MASK, "the grasp network proposes no grasp inside the target mask")
         self._set_output("mask", mask)

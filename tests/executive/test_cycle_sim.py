@@ -36,10 +36,10 @@ def test_click_cycle_stage_order_and_blackboard(make_harness):
     assert h.stages(1, "success") == [(s, "success") for s in STAGE_ORDER]
     # After each stage its outputs are on the blackboard, and nothing of the later stages yet.
     after = h.snapshots
-    assert isinstance(after["Perceive"]["/Attempt/frame"], RGBDFrame)
+    assert isinstance(after["Perceive"]["/frame"], RGBDFrame)
     assert isinstance(after["Perceive"]["/Attempt/maps"], GraspMaps)
-    assert "/Attempt/mask" not in after["Perceive"]
-    assert isinstance(after["SelectTarget"]["/Attempt/mask"], TargetMask)
+    assert "/mask" not in after["Perceive"]
+    assert isinstance(after["SelectTarget"]["/mask"], TargetMask)
     candidates = after["SelectTarget"]["/Attempt/candidates"]
     assert 1 <= len(candidates) <= 5 and all(isinstance(c, Grasp2D) for c in candidates)
     assert after["SelectTarget"]["/Attempt/candidate_index"] == 0
@@ -192,8 +192,9 @@ def test_a_retry_tries_the_grasp_that_slipped_last(make_harness):
         def recording_status():
             reply = status()
             if gripper.reported and not slipped:
-                cycle = stack.cycle
-                slipped.append(cycle.corrected_grasp or cycle.raw_grasp)
+                import py_trees
+
+                slipped.append(py_trees.blackboard.Blackboard.storage["/Attempt/grasp"])  # what was executed
             return reply
 
         gripper.status = recording_status
@@ -284,7 +285,7 @@ def test_a_retry_follows_the_clicked_object_off_the_one_it_lay_on(make_harness, 
     assert result["attempts"] == 2 and result["success"], result
     u, v = map(int, click.split()[1:])
     assert seen[1][v, u] != horse.id
-    followed = h.snapshots["SelectTarget"]["/Attempt/mask"].mask
+    followed = h.snapshots["SelectTarget"]["/mask"].mask
     assert (seen[1][followed] == horse.id).mean() > 0.9
     drop_zone = np.asarray(load_description().config["workcell"]["drop_zone"][:2])
     assert np.linalg.norm(h.sim.object_pose(horse)[:2, 3] - drop_zone) < 0.1
