@@ -34,10 +34,8 @@ into a different grasp) and rejects the unstable 30-45 degree band.
 
 When the centroid of step 2 falls into a hole of the mask (a tape's inside, between the arms of a
 C), a grasp there would span the whole object: the raw grasp is returned (reason
-"centroid_in_hole"). Grasping the ring's wall under the predicted centre instead raised the
-rectangle metric on the image-split validation set (82.1 to 90.6 %), but in simulated trials the
-fingers tipped the wall up and the tape slid out (single scenes, click mode: tape 78 % with the
-wall grasp, 96 % with the network's own grasp).
+"centroid_in_hole"). Grasping the ring's wall instead scores better on the rectangle metric but
+holds worse in the simulation (the fingers tip the wall up); docs/results.md has the figures.
 
 Degenerate cases (empty crop, a sliver, an axis that misses the hull, a bad
 mask) return the raw grasp with ``corrected=False`` and a reason; the

@@ -42,11 +42,10 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "detector.pt"
 WEIGHTS_FORMAT = "grasp-executive-detector/1"
 STRIDES = (8, 16, 32)
 PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
-# A category the user names is looked for down to this score (Detector.find). On 300 held-out rendered scenes
-# (benchmarks/eval_category_search.py) 721 of 755 present categories are detected and the search finds 7 more;
-# an absent category gets a box in 0.4 % of 2,245 cases without the search, 2.2 % with it. A user names what is
-# in view far more often than what is not. Weights metadata may set its own "search_threshold" (= the
-# detection threshold: no search).
+# A category the user names is looked for down to this score (Detector.find): a target lying on another
+# object often scores low, and a user names what is in view far more often than what is not (the price, a box
+# for an absent category a little more often, is measured in docs/results.md). Weights metadata may set its
+# own "search_threshold" (= the detection threshold: no search).
 SEARCH_THRESHOLD = 0.1
 # A cell's vote for a category (Detection.votes) is its share P(category) / (P(category) + P(likeliest other
 # class) + VOTE_FLOOR): with the floor a cell sure of no class (the table, a part the network has not learnt)

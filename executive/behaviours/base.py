@@ -31,14 +31,6 @@ from perception.errors import PerceptionError
 REASON_KEY = "/reason"
 
 
-class StageError(Exception):
-    """What a worker job raised, as a reason code and one line (library errors keep their own reason)."""
-
-    def __init__(self, reason: ReasonCode, message: str):
-        super().__init__(message)
-        self.reason = reason
-
-
 def stage_label(name: str) -> str:
     """The node's own name without the parent prefix the XML parser adds ("Attempt.Perceive" -> "Perceive")."""
     return name.rsplit(".", 1)[-1]
@@ -98,28 +90,28 @@ class StageBehaviour(BehaviourWithPorts):
 
     # -- non-blocking work --------------------------------------------------------------------
     def start_work(self, fn: Callable, *args: Any) -> None:
-        """Run ``fn(*args)`` on the stack's worker thread; ``work_done`` / ``work_result`` poll it."""
+        """Run ``fn(*args)`` on the stack's worker thread; ``poll_work`` follows it."""
         self._future = self.stack.submit(fn, *args)
 
-    def work_done(self) -> bool:
-        return self._future is not None and self._future.done()
+    def poll_work(self) -> tuple[Status, Any]:
+        """Where the worker job stands, without waiting: (RUNNING, None) while it runs, (SUCCESS, its return
+        value) once done, (FAILURE, None) once it raised, with the reason recorded as by ``fail``.
 
-    def work_result(self) -> Any:
-        """The job's return value; what it raised comes back as StageError.
-
-        A library error keeps its reason code; anything else (a bug) becomes
-        ``internal_error``, reported in one line on stderr and in the result, so
-        the cycle fails and reports instead of the executive dying with the arm in motion.
+        A library error keeps its reason code; anything else (a bug) becomes ``internal_error``, reported in
+        one line on stderr and in the result, so the cycle fails and reports instead of the executive dying
+        with the arm in motion.
         """
+        if self._future is None or not self._future.done():
+            return Status.RUNNING, None
         future, self._future = self._future, None
         try:
-            return future.result()
+            return Status.SUCCESS, future.result()
         except (PerceptionError, PlanningError, HardwareError) as exc:
-            raise StageError(exc.reason, str(exc)) from exc
+            return self.fail(exc.reason, str(exc)), None
         except Exception as exc:
             line = f"{self.label}: {bug_line(exc)}"
             print(f"executive: internal error in {line}", file=sys.stderr)
-            raise StageError(CycleReason.INTERNAL_ERROR, line) from exc
+            return self.fail(CycleReason.INTERNAL_ERROR, line), None
 
     def drop_work(self) -> None:
         """Forget a job on pre-emption (a running job cannot be interrupted; its result is discarded)."""

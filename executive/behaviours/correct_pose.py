@@ -10,7 +10,7 @@ from dataclasses import replace
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.base import StageBehaviour
 from executive.errors import CycleReason
 from executive.events import grasp_record
 from hardware.types import RGBDFrame
@@ -53,13 +53,8 @@ class _PoseStage(StageBehaviour):
     def update(self) -> Status:
         if self._raw is None:
             return self.fail(CycleReason.CANDIDATES_EXHAUSTED, "no grasp candidate left to try")
-        if not self.work_done():
-            return Status.RUNNING
-        try:
-            outcome = self.work_result()
-        except StageError as exc:
-            return self.fail(exc.reason, str(exc))
-        return self._finish(outcome)
+        status, outcome = self.poll_work()
+        return self._finish(outcome) if status == Status.SUCCESS else status
 
     def _write(self, grasp: Grasp2D, pose: GraspPose) -> None:
         self._set_output("raw_grasp", self._raw)

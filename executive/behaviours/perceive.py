@@ -4,7 +4,7 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.base import StageBehaviour
 from executive.errors import CycleReason
 from hardware.types import RGBDFrame
 from perception.types import GraspMaps
@@ -28,12 +28,9 @@ class Perceive(StageBehaviour):
     def update(self) -> Status:
         if self._frame is None:
             return self.fail(CycleReason.NO_FRAME, "the camera gave no frame")
-        if not self.work_done():
-            return Status.RUNNING
-        try:
-            maps = self.work_result()
-        except StageError as exc:
-            return self.fail(exc.reason, str(exc))
+        status, maps = self.poll_work()
+        if status != Status.SUCCESS:
+            return status
         self._set_output("frame", self._frame)
         self._set_output("maps", maps)
         return Status.SUCCESS

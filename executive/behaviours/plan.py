@@ -4,7 +4,7 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.base import StageBehaviour
 from executive.errors import CycleReason
 from motion.planning import PickPlacePlan
 from perception.types import GraspPose
@@ -29,12 +29,9 @@ class Plan(StageBehaviour):
         self.start_work(self.stack.planner.plan, q_start, pose.T_base_grasp, pose.opening, place)
 
     def update(self) -> Status:
-        if not self.work_done():
-            return Status.RUNNING
-        try:
-            plan = self.work_result()
-        except StageError as exc:
-            return self.fail(exc.reason, str(exc))
+        status, plan = self.poll_work()
+        if status != Status.SUCCESS:
+            return status
         self._set_output("plan", plan)
         return Status.SUCCESS
 

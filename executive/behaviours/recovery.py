@@ -6,7 +6,7 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.ports import NumberPort
-from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.base import StageBehaviour
 from executive.behaviours.motion_control import GripperRun, TrajectoryRun
 
 
@@ -59,12 +59,9 @@ class _PlannedMotion(StageBehaviour):
         if self._idle:
             return Status.SUCCESS
         if not self._moving:
-            if not self.work_done():
-                return Status.RUNNING
-            try:
-                trajectory = self.work_result()
-            except StageError as exc:
-                return self.fail(exc.reason, str(exc))
+            status, trajectory = self.poll_work()
+            if status != Status.SUCCESS:
+                return status
             status, reason = self._run.start(trajectory)
             if status == Status.FAILURE:
                 return self.fail(reason, f"the arm refused the {self.label} trajectory: {reason}")

@@ -5,7 +5,7 @@ import numpy as np
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour, StageError
+from executive.behaviours.base import StageBehaviour
 from executive.behaviours.ports import NumberPort
 from executive.errors import CycleReason
 from executive.instructions import Instruction
@@ -151,12 +151,10 @@ class SelectTarget(StageBehaviour):
         raise missed
 
     def update(self) -> Status:
-        if not self.work_done():
-            return Status.RUNNING
-        try:
-            mask, seen, candidates = self.work_result()
-        except StageError as exc:
-            return self.fail(exc.reason, str(exc))
+        status, selected = self.poll_work()
+        if status != Status.SUCCESS:
+            return status
+        mask, seen, candidates = selected
         self._set_output("seen", seen)  # also when it fails: a retry follows the target from here
         if not candidates:
             return self.fail(PerceptionReason.NO_GRASP_IN_MASK, "the grasp network proposes no grasp inside the target mask")

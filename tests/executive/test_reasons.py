@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[2]
 PACKAGES = ("executive", "perception", "motion", "hardware")
 # A reason given as a string literal where a registry member belongs.
 LITERAL_REASON = re.compile(
-    r"\b(?:PerceptionError|PlanningError|HardwareError|StageError|InstructionError|refuse|self\.fail|_fault|_finish)"
+    r"\b(?:PerceptionError|PlanningError|HardwareError|InstructionError|refuse|self\.fail|_fault|_finish)"
     r"\(\s*f?\"[a-z_]+\""
 )
 
