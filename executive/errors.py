@@ -28,8 +28,6 @@ class CycleReason(ReasonCode):
     REPEATS_FAILED_GRASP = "repeats_failed_grasp", "the corrected grasp is one that already failed in this cycle"
     BAD_PHASE = "bad_phase", "an Execute node names a phase other than pick, lift or place"
     EMPTY_PHASE = "empty_phase", "the plan has no step of the phase an Execute node runs"
-    MOTION_TIMEOUT = "motion_timeout", "a trajectory ran well past its duration"
-    MOTION_IDLE = "motion_idle", "the arm reports no trajectory while one should run"
     GRIPPER_UNSETTLED = "gripper_unsettled", "the fingers kept moving after the lift"
     EMPTY_GRASP = "empty_grasp", "the fingers closed on nothing"
     GRASP_SLIPPED = "grasp_slipped", "the lifted object was not held"

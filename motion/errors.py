@@ -5,7 +5,7 @@ from hardware.errors import ReasonCode
 
 
 class PlanningReason(ReasonCode):
-    """Why no safe motion could be planned."""
+    """Why no safe motion could be planned, or a planned one did not run to its end (motion.execution)."""
 
     UNREACHABLE = "unreachable", "the target lies beyond the arm's reach"
     NO_CONVERGENCE = "no_convergence", "inverse kinematics found no solution from any seed"
@@ -16,6 +16,8 @@ class PlanningReason(ReasonCode):
     TRAJECTORY_FAILED = "trajectory_failed", "Ruckig could not time-parametrise a segment"
     BAD_INPUT = "bad_input", "a pose, configuration or option is malformed"
     BAD_CONFIG = "bad_config", "the planner's settings in jaco2.toml are malformed"
+    MOTION_TIMEOUT = "motion_timeout", "a trajectory ran well past its duration"
+    MOTION_IDLE = "motion_idle", "the arm reports no trajectory while one should run"
 
 
 class PlanningError(Exception):

@@ -3,7 +3,7 @@
 The seed paper finds objects of known categories with a (pruned) YOLOv8 and
 uses the highest-confidence box of the requested category as the segmentation
 prompt. No YOLOv8 weights can be had here, so this module defines its own
-network, trained on rendered scenes (``perception.detector_training``):
+network, trained on rendered scenes (``perception.training.detector_training``):
 
 - backbone: strided 3x3 conv stages with C2f-style blocks and an SPPF block;
 - neck: a PAN (top-down then bottom-up fusion) giving features at strides 8, 16, 32;
@@ -12,7 +12,7 @@ network, trained on rendered scenes (``perception.detector_training``):
   from the cell centre, in input pixels).
 
 C2f blocks use two 1x1 convs instead of one conv + ``chunk`` so that
-torch-pruning's dependency graph can prune them (``perception.pruning``).
+torch-pruning's dependency graph can prune them (``perception.training.pruning``).
 
 Inference: letterbox the RGB image into the network's input size (scaled,
 padded at the right/bottom), decode every cell, keep scores above a threshold,

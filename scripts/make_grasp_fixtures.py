@@ -2,7 +2,7 @@
 
     /work/venv/bin/python scripts/make_grasp_fixtures.py [OUT]   (default tests/fixtures/grasp_data)
 
-Same generator as the training data (perception.grasp_data), with its own seed
+Same generator as the training data (perception.training.grasp_data), with its own seed
 and the depth noise off, so the depth files compress to a few kilobytes.
 """
 from __future__ import annotations
@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from perception.grasp_data import GeneratorParams, generate_dataset
+from perception.training.grasp_data import GeneratorParams, generate_dataset
 
 FIXTURE_PARAMS = GeneratorParams(n_train=3, n_val=1, n_test=2, seed=7, depth_noise=False)
 

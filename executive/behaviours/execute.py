@@ -5,8 +5,8 @@ from py_trees.common import Status
 from py_trees.ports import PortInformation
 
 from executive.behaviours.base import StageBehaviour
-from executive.behaviours.motion_control import GripperRun, TrajectoryRun
 from executive.errors import CycleReason
+from motion.execution import PhaseRun, Progress
 from motion.planning import PHASES, PickPlacePlan
 
 
@@ -24,44 +24,20 @@ class Execute(StageBehaviour):
     }
     OUTPUT_PORTS: dict = {}
 
-    def setup(self, **kwargs) -> None:
-        super().setup(**kwargs)
-        self._trajectory = TrajectoryRun(self.stack.robot)
-        self._gripper = GripperRun(self.stack.robot)
-
     def initialise(self) -> None:
         self._phase = self.get_input("phase")
-        self._steps = [step for step in self.get_input("plan").steps if step.phase == self._phase]
-        self._index = -1
-        self._running = None
-
-    def _start_next(self) -> tuple[Status, str]:
-        self._index += 1
-        if self._index >= len(self._steps):
-            return Status.SUCCESS, ""
-        step = self._steps[self._index]
-        if step.trajectory is not None:
-            self._running = self._trajectory
-            return self._trajectory.start(step.trajectory)
-        self._running = self._gripper
-        command = step.gripper
-        return self._gripper.start(command.action, width=command.width, force=command.force)
+        self._run = PhaseRun(self.stack.robot, [s for s in self.get_input("plan").steps if s.phase == self._phase])
 
     def update(self) -> Status:
         if self._phase not in PHASES:
             return self.fail(CycleReason.BAD_PHASE, f"phase {self._phase!r} is not one of {', '.join(PHASES)}")
-        if not self._steps:
+        if not self._run.steps:
             return self.fail(CycleReason.EMPTY_PHASE, f"the plan has no {self._phase} steps")
-        status, reason = (Status.SUCCESS, "") if self._running is None else self._running.poll()
-        while status == Status.SUCCESS:
-            status, reason = self._start_next()
-            if self._index >= len(self._steps):
-                return Status.SUCCESS
-        if status == Status.FAILURE:
-            step = self._steps[self._index].name
-            return self.fail(reason, f"{self._phase} step {step!r} failed: {reason}")
-        return Status.RUNNING
+        progress, reason = self._run.poll()
+        if progress == Progress.FAILED:
+            return self.fail(reason, f"{self._phase} step {self._run.current.name!r} failed: {reason}")
+        return Status.SUCCESS if progress == Progress.DONE else Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID:
-            self._trajectory.halt()
+            self._run.halt()

@@ -7,7 +7,7 @@ from py_trees.ports import PortInformation
 
 from executive.behaviours.ports import NumberPort
 from executive.behaviours.base import StageBehaviour
-from executive.behaviours.motion_control import GripperRun, TrajectoryRun
+from motion.execution import GripperRun, Progress, TrajectoryRun
 
 
 OPEN_TOLERANCE = 0.002  # m short of the maximum opening that counts as already open
@@ -33,10 +33,10 @@ class OpenGripper(StageBehaviour):
     def update(self) -> Status:
         if self._already_open:
             return Status.SUCCESS
-        status, reason = self._started
-        if status == Status.FAILURE:
+        progress, reason = self._started
+        if progress == Progress.FAILED:
             return self.fail(reason, f"the gripper refused to open: {reason}")
-        return self._gripper.poll()[0]
+        return Status.SUCCESS if self._gripper.poll()[0] == Progress.DONE else Status.RUNNING
 
 
 class _PlannedMotion(StageBehaviour):
@@ -62,15 +62,15 @@ class _PlannedMotion(StageBehaviour):
             status, trajectory = self.poll_work()
             if status != Status.SUCCESS:
                 return status
-            status, reason = self._run.start(trajectory)
-            if status == Status.FAILURE:
+            progress, reason = self._run.start(trajectory)
+            if progress == Progress.FAILED:
                 return self.fail(reason, f"the arm refused the {self.label} trajectory: {reason}")
             self._moving = True
             return Status.RUNNING
-        status, reason = self._run.poll()
-        if status == Status.FAILURE:
+        progress, reason = self._run.poll()
+        if progress == Progress.FAILED:
             return self.fail(reason, f"{self.label} motion failed: {reason}")
-        return status
+        return Status.SUCCESS if progress == Progress.DONE else Status.RUNNING
 
     def terminate(self, new_status: Status) -> None:
         super().terminate(new_status)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executive.errors import UserError
-    from perception.datasets import open_dataset, split_indices
+    from perception.training.datasets import open_dataset, split_indices
     from perception.errors import PerceptionError
     from perception.grasp_net import GraspNetwork
 

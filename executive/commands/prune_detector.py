@@ -30,9 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from perception.detector import save_weights
-    from perception.detector_training import TrainConfig, evaluate, load_dataset, load_for_training
+    from perception.training.detector_training import TrainConfig, evaluate, load_dataset, load_for_training
     from perception.errors import PerceptionError
-    from perception.pruning import PruneConfig, format_table, prune_detector
+    from perception.training.pruning import PruneConfig, format_table, prune_detector
 
     if not 0.0 < args.ratio < 1.0:
         raise UserError(f"--ratio {args.ratio}: must be between 0 and 1 (fraction of channels removed)")

@@ -50,8 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from perception.detector import DetectorConfig, DetectorNet, save_weights
-    from perception.detector_data import RenderConfig, render_dataset
-    from perception.detector_training import (
+    from perception.training.detector_data import RenderConfig, render_dataset
+    from perception.training.detector_training import (
         TrainConfig, combine_datasets, data_commands, evaluate, load_dataset, load_for_training, metadata_for, train,
     )
     from perception.errors import PerceptionError

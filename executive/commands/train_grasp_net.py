@@ -67,8 +67,8 @@ def _command_line() -> str:
 
 def run(args: argparse.Namespace) -> int:
     from perception.errors import PerceptionError
-    from perception.grasp_data import GeneratorParams, generate_dataset, manifest_path, trial_check_labels
-    from perception.grasp_training import (
+    from perception.training.grasp_data import GeneratorParams, generate_dataset, manifest_path, trial_check_labels
+    from perception.training.grasp_training import (
         Progress,
         TrainConfig,
         accuracy_table,

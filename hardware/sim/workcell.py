@@ -60,6 +60,25 @@ def _pose_matrix(position, orientation) -> np.ndarray:
     return T
 
 
+def load_scene_objects(world: SimWorld, scene: SceneSpec) -> list[SceneObject]:
+    """Spawn the scene's objects in ``world`` with the workcell's contact friction (also for data rendering)."""
+    objects = []
+    for index, spec in enumerate(scene.objects):
+        body = spawn_object(world.client, spec, scene.base_dir)
+        world.apply_contact_friction(body)
+        objects.append(SceneObject(index, body, f"{spec.category}_{index}", spec.category, spec))
+    return objects
+
+
+def object_segmentation(camera: SimCamera, objects: list[SceneObject]) -> np.ndarray:
+    """HxW int array: the SceneObject id the camera sees at each pixel, -1 for table, robot and background."""
+    _, _, bodies = camera.render()
+    ids = np.full(bodies.shape, -1, dtype=np.int64)
+    for obj in objects:
+        ids[bodies == obj.body_id] = obj.id
+    return ids
+
+
 class SimWorkcell:
     """A pybullet workcell with the Jaco2 at its home pose and the objects of ``scene`` resting on the table."""
 
@@ -73,7 +92,7 @@ class SimWorkcell:
         self.world = SimWorld(gui=gui, realtime=realtime)
         try:
             self._load_robot()
-            self.objects = self._load_objects(self.scene)
+            self.objects = load_scene_objects(self.world, self.scene)
             self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
                                     position=camera_position, look_at=camera_look_at, up=camera_up)
             self.world.advance(SETTLE_S)
@@ -121,23 +140,11 @@ class SimWorkcell:
             pybullet.setCollisionFilterPair(self.robot_id, self.world.table_id, link, -1, 0, physicsClientId=self.client)
         self.gripper = SimGripper(self.world, self.robot_id, fingers, tips, {self.robot_id, self.world.table_id})
 
-    def _load_objects(self, scene: SceneSpec) -> list[SceneObject]:
-        objects = []
-        for index, spec in enumerate(scene.objects):
-            body = spawn_object(self.client, spec, scene.base_dir)
-            self.world.apply_contact_friction(body)
-            objects.append(SceneObject(index, body, f"{spec.category}_{index}", spec.category, spec))
-        return objects
-
     # ---- ground truth (evaluation and tests only) ----
 
     def segmentation(self) -> np.ndarray:
         """HxW int array: the SceneObject id seen at each camera pixel, -1 for table, robot and background."""
-        _, _, bodies = self.camera.render()
-        ids = np.full(bodies.shape, -1, dtype=np.int64)
-        for obj in self.objects:
-            ids[bodies == obj.body_id] = obj.id
-        return ids
+        return object_segmentation(self.camera, self.objects)
 
     def visible_pixels(self, obj: SceneObject) -> np.ndarray:
         """(N, 2) array of the (u, v) pixels where ``obj`` is visible to the camera."""

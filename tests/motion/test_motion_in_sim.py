@@ -1,33 +1,17 @@
-"""A plan executed on the pybullet workcell brings the tool frame to the grasp pose."""
+"""A plan executed on the pybullet workcell (motion.execution, as the executive and the label trials run it)
+brings the tool frame to the grasp pose."""
 import numpy as np
 import pybullet
 import pytest
 
 from hardware.types import MotionState
+from motion.execution import Progress, run_steps
 from motion.kinematics import tcp_from_grasp, top_down_grasp
 from motion.planning import PickAndPlacePlanner
 
 sim = pytest.importorskip("hardware.sim")
 
 BOX_XY = (0.0, -0.45)
-
-
-def run_trajectory(cell, trajectory, timeout=20.0):
-    arm = cell.robot.arm
-    arm.execute(trajectory)
-    elapsed = 0.0
-    while arm.status().state == MotionState.MOVING and elapsed < timeout:
-        cell.robot.advance(0.05)
-        elapsed += 0.05
-    return arm.status()
-
-
-def run_gripper(cell, command, duration=1.5):
-    if command.action == "open":
-        cell.robot.gripper.open(command.width)
-    else:
-        cell.robot.gripper.close(command.force)
-    cell.robot.advance(duration)
 
 
 def rotation_error_deg(Ra, Rb):
@@ -56,12 +40,7 @@ def test_plan_executed_in_sim_reaches_the_grasp_pose_and_lifts(box_cell):
 
     q_start = cell.robot.arm.joint_positions()
     plan = planner.plan(q_start, T_grasp, opening=min(0.11, float(np.min(extent[:2])) + 0.04))
-    for step in plan.steps[:3]:  # open, pre_grasp, approach
-        if step.trajectory is not None:
-            status = run_trajectory(cell, step.trajectory)
-            assert status.state == MotionState.SUCCEEDED, (step.name, status)
-        else:
-            run_gripper(cell, step.gripper)
+    assert run_steps(cell.robot, list(plan.steps[:3])) == (Progress.DONE, None)  # open, pre_grasp, approach
     cell.robot.advance(0.5)  # let the tracking settle on the final sample
 
     T_tcp = cell.tcp_pose()
@@ -69,8 +48,6 @@ def test_plan_executed_in_sim_reaches_the_grasp_pose_and_lifts(box_cell):
     assert np.linalg.norm(T_tcp[:3, 3] - T_expected[:3, 3]) < 0.005
     assert rotation_error_deg(T_tcp[:3, :3], T_expected[:3, :3]) < 2.0
 
-    run_gripper(cell, plan.step("close").gripper)
-    status = run_trajectory(cell, plan.step("lift").trajectory)
-    assert status.state == MotionState.SUCCEEDED
+    assert run_steps(cell.robot, [plan.step("close"), plan.step("lift")]) == (Progress.DONE, None)
     T_tcp = cell.tcp_pose()
     assert T_tcp[2, 3] == pytest.approx(grasp_z + planner.config.lift_height, abs=0.005)

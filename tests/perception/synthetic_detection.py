@@ -8,14 +8,14 @@ import cv2
 import numpy as np
 
 from perception.detector import CATEGORIES
-from perception.detector_training import DATA_FORMAT
+from perception.training.detector_training import DATA_FORMAT
 
 COLOURS = [(230, 25, 75), (60, 180, 75), (255, 225, 25), (0, 130, 200), (245, 130, 48),
            (145, 30, 180), (70, 240, 240), (240, 50, 230), (128, 128, 0), (0, 0, 128)]
 
 
 def write_synthetic_dataset(folder: Path, n_images: int, size=(160, 128), seed: int = 0, max_objects: int = 4) -> Path:
-    """A data folder in perception.detector_data's format with non-overlapping coloured shapes."""
+    """A data folder in perception.training.detector_data's format with non-overlapping coloured shapes."""
     rng = np.random.default_rng(seed)
     (folder / "images").mkdir(parents=True, exist_ok=True)
     w, h = size

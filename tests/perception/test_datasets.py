@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.datasets import (CornellDataset, JacquardDataset, open_dataset, read_cornell_rectangles,
+from perception.training.datasets import (CornellDataset, JacquardDataset, open_dataset, read_cornell_rectangles,
                                  read_jacquard_grasps, split_indices)
 from perception.errors import PerceptionError
 

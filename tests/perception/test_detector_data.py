@@ -2,7 +2,7 @@
 import json
 
 from perception.detector import CATEGORIES
-from perception.detector_data import RenderConfig, render_dataset
+from perception.training.detector_data import RenderConfig, render_dataset
 
 
 def test_per_category_images_hold_their_category_on_a_support(tmp_path):

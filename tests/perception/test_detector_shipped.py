@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from perception.detector import CATEGORIES, DEFAULT_WEIGHTS, Detector, box_iou, find_category
-from perception.detector_data import boxes_from_segmentation
+from perception.training.detector_data import boxes_from_segmentation
 from perception.errors import PerceptionError
 
 torch.set_num_threads(1)

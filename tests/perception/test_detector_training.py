@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from perception.detector import CATEGORIES, DetectorConfig, DetectorNet
-from perception.detector_training import (
+from perception.training.detector_training import (
     TrainConfig,
     average_precision,
     augment,
@@ -112,8 +112,8 @@ def test_combined_data_sets_keep_each_images_split(tmp_path):
 def test_fine_tuning_keeps_the_pruned_shapes_and_the_history_of_the_weights(tmp_path, monkeypatch):
     from executive.cli import main
     from perception.detector import load_network, save_weights
-    from perception.detector_training import metadata_for
-    from perception.pruning import prune_step
+    from perception.training.detector_training import metadata_for
+    from perception.training.pruning import prune_step
 
     folders = [write_synthetic_dataset(tmp_path / name, 12, size=(160, 120), seed=k) for k, name in enumerate("ab")]
     data = load_dataset(folders[0], TINY.input_size)

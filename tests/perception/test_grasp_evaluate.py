@@ -11,7 +11,7 @@ import torch
 
 from executive.cli import main
 from executive.commands.evaluate_grasps import evaluate
-from perception.datasets import open_dataset
+from perception.training.datasets import open_dataset
 from perception.grasp_net import GenerativeResnet, save_state_dict
 from perception.types import GraspMaps
 

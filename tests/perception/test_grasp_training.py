@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from perception.datasets import read_jacquard_grasps
-from perception.grasp_data import (
+from perception.training.datasets import read_jacquard_grasps
+from perception.training.grasp_data import (
     GeneratorParams,
     LabelParams,
     generate_dataset,
@@ -22,7 +22,7 @@ from perception.grasp_data import (
     list_images,
     read_labelled_image,
 )
-from perception.grasp_training import (
+from perception.training.grasp_training import (
     TrainConfig,
     draw_targets,
     rotate_flip,
@@ -184,7 +184,7 @@ def test_trial_check_executes_sampled_labels_in_the_simulation_and_records_them(
     import json
     import shutil
 
-    from perception.grasp_data import manifest_path, trial_check_labels
+    from perception.training.grasp_data import manifest_path, trial_check_labels
 
     data = tmp_path / "data"
     shutil.copytree(FIXTURES, data)

@@ -2,8 +2,8 @@
 import torch
 
 from perception.detector import DetectorConfig, DetectorNet, flatten_outputs
-from perception.detector_training import TrainConfig, load_dataset
-from perception.pruning import PruneConfig, count_macs_and_params, format_table, prune_detector, prune_step
+from perception.training.detector_training import TrainConfig, load_dataset
+from perception.training.pruning import PruneConfig, count_macs_and_params, format_table, prune_detector, prune_step
 from synthetic_detection import write_synthetic_dataset
 
 torch.set_num_threads(1)

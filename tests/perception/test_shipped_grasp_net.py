@@ -15,9 +15,9 @@ import pytest
 import torch
 
 from perception.correction import correct_grasp
-from perception.grasp_data import read_labelled_image
+from perception.training.grasp_data import read_labelled_image
 from perception.grasp_net import DEFAULT_WEIGHTS, GraspNetwork
-from perception.grasp_training import executive_correction, frame_of, image_rects
+from perception.training.grasp_training import executive_correction, frame_of, image_rects
 from perception.metric import grasp_matches
 from perception.postprocess import PostprocessParams
 from perception.preprocess import CropTransform

@@ -1,4 +1,4 @@
-"""Training the grasp network (GR-ConvNet style) on the rendered scenes of :mod:`perception.grasp_data`.
+"""Training the grasp network (GR-ConvNet style) on the rendered scenes of :mod:`perception.training.grasp_data`.
 
 Targets are drawn from the label rectangles as GR-ConvNet does: inside the
 middle third of every rectangle (along its axis, full jaw size across) the
@@ -30,7 +30,7 @@ import torch.nn.functional as F
 
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError, PerceptionReason
-from perception.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
+from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
 from perception.grasp_net import INPUT_CHANNELS, GenerativeResnet, GraspNetwork, save_state_dict
 from perception.lift import pixels_for_distance
 from perception.metric import grasp_matches

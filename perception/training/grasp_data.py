@@ -543,24 +543,16 @@ def render_scene(spec, seed: int, depth_noise: bool = True):
     import pybullet
 
     from hardware.sim.camera import SimCamera
-    from hardware.sim.scenes import spawn_object
-    from hardware.sim.workcell import SETTLE_S, SceneObject
+    from hardware.sim.workcell import SETTLE_S, load_scene_objects, object_segmentation
     from hardware.sim.world import SimWorld
 
     world = SimWorld()
     try:
-        objects = []
-        for index, object_spec in enumerate(spec.objects):
-            body = spawn_object(world.client, object_spec, spec.base_dir)
-            world.apply_contact_friction(body)
-            objects.append(SceneObject(index, body, f"{object_spec.category}_{index}", object_spec.category, object_spec))
+        objects = load_scene_objects(world, spec)
         camera = SimCamera(world, noise=depth_noise, seed=seed)
         world.advance(SETTLE_S)
         frame = camera.capture()
-        _, _, bodies = camera.render()
-        segmentation = np.full(bodies.shape, -1, dtype=np.int64)
-        for obj in objects:
-            segmentation[bodies == obj.body_id] = obj.id
+        segmentation = object_segmentation(camera, objects)
         lowest = [float(pybullet.getAABB(o.body_id, -1, physicsClientId=world.client)[0][2]) for o in objects]
     finally:
         world.close()
@@ -636,7 +628,7 @@ def generate_dataset(data_dir: str | Path, params: GeneratorParams = GeneratorPa
         "layout": "Jacquard: <split>/<stem>_RGB.png, _perfect_depth.tiff (float32 m as the simulated sensor measured it, "
                   "noise and holes on), _mask.png (labelled objects), _grasps.txt (x;y;theta deg;w;h px, theta from +u "
                   "towards +v); extra: _segmentation.png (object index + 1) and _objects.json (camera, per-object labels)",
-        "label_method": "analytic antipodal test on the ground-truth mask and depth map (perception.grasp_data.label_object)",
+        "label_method": "analytic antipodal test on the ground-truth mask and depth map (perception.training.grasp_data.label_object)",
         "params": _jsonable(asdict(params)),
         "scenes_considered": scenes_considered,
         "counts": counts,
@@ -660,30 +652,6 @@ def _jsonable(value):
 
 # ---------------------------------------------------------------- trial checks
 
-def _run_steps(robot, steps, timeout_margin: float = 2.0) -> None:
-    """Execute plan steps on a robot in lockstep with its clock (arm trajectories and gripper commands)."""
-    from hardware.types import MotionState
-
-    dt = 0.05
-    for step in steps:
-        if step.trajectory is not None:
-            robot.arm.execute(step.trajectory)
-            t = 0.0
-            while robot.arm.status().state == MotionState.MOVING and t < step.trajectory.duration + timeout_margin:
-                robot.advance(dt)
-                t += dt
-        else:
-            if step.gripper.action == "open":
-                robot.gripper.open(step.gripper.width)
-            else:
-                robot.gripper.close(step.gripper.force)
-            t = 0.0
-            robot.advance(0.2)
-            while robot.gripper.status().moving and t < timeout_margin:
-                robot.advance(dt)
-                t += dt
-
-
 def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=print, progress=None) -> dict:
     """Try ``n_trials`` labels, sampled uniformly over the labelled objects of all splits, in the simulation.
 
@@ -700,6 +668,7 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
     from hardware.sim import SimWorkcell
     from hardware.sim.scenes import build_scene_spec
     from motion.errors import PlanningError
+    from motion.execution import run_steps
     from motion.planning import PickAndPlacePlanner
 
     data_dir = Path(data_dir)
@@ -730,7 +699,7 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
             except (PlanningError, PerceptionError) as exc:
                 entry.update(outcome="not_reachable", reason=exc.reason)
             else:
-                _run_steps(robot, plan.phase("pick") + plan.phase("lift"))
+                run_steps(robot, list(plan.phase("pick") + plan.phase("lift")))
                 entry.update(outcome="held" if sim.held(sim.objects[index], duration=2.0) else "dropped")
         results.append(entry)
         if progress is not None:

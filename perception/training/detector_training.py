@@ -1,6 +1,6 @@
 """Training and evaluation of the category detector (``perception.detector``) on CPU.
 
-- Data: a folder written by ``perception.detector_data`` (``dataset.json`` +
+- Data: a folder written by ``perception.training.detector_data`` (``dataset.json`` +
   PNG images, boxes in image pixels, train/val/test splits).
 - Assignment: YOLOv8's task-aligned assigner. For each ground-truth box, the
   cells whose centre lies inside it are ranked by score^0.5 * IoU^6 and the
@@ -46,7 +46,7 @@ from perception.detector import (
     save_weights,
     to_tensor,
 )
-from perception.detector_data import DATA_FORMAT
+from perception.training.detector_data import DATA_FORMAT
 from perception.errors import PerceptionError, PerceptionReason
 
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)

@@ -30,7 +30,7 @@ import torch
 import torch_pruning as tp
 from torch import nn
 
-from perception.detector_training import DetectionData, TrainConfig, evaluate, train
+from perception.training.detector_training import DetectionData, TrainConfig, evaluate, train
 
 
 @dataclass(frozen=True)
