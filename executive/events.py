@@ -5,11 +5,17 @@ Kinds (field ``event``):
 - ``ack``: one per instruction; ``accepted`` true with ``id`` (and ``op``, the
   arguments, ``queued`` = cycles ahead of it), or false with ``reason`` and
   ``message``. A ``status`` ack carries ``state``.
+- ``cycle``: an instruction's cycle started (``id``, the instruction).
+- ``attempt``: the cycle's bounded retry starts attempt ``attempt`` (1, 2, ...).
 - ``stage``: a stage leaf started (``status`` "running") or ended ("success",
   "failure", or "invalid" when pre-empted), with the instruction ``id``, the
-  ``stage`` (leaf name in the tree), ``duration_ms`` (wall clock),
-  ``robot_s`` (robot clock) and on failure its ``reason`` code.
-- ``result``: one per accepted grasp instruction: ``success``, ``reason``,
+  ``stage`` (leaf name in the tree), ``kind``, ``duration_ms`` (wall clock),
+  ``robot_s`` (robot clock), on failure its ``reason`` code and ``message``,
+  and what the leaf reports for the result (CorrectPose and RawGrasp:
+  ``raw_grasp``, ``corrected_grasp``, ``correction``).
+- ``connection`` (TCP only, never logged): the server refused or closed the connection, with ``reason``.
+- ``result``: one per accepted grasp instruction, assembled from the events above
+  (executive.results): ``success``, ``reason``,
   ``attempts``, ``raw_grasp`` / ``corrected_grasp`` (pixels and base frame),
   ``corrections`` (the correction's reason code for each grasp candidate it was given, over all attempts),
   ``timings_ms`` (wall-clock ms per stage, summed over retries).
