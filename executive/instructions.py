@@ -28,6 +28,7 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from executive.errors import CycleReason, Rejection
+from hardware.errors import CodedError
 
 MAX_LINE_LENGTH = 1024  # bytes; a longer line is rejected as over-long
 # An instruction is one flat JSON object; deeper nesting is refused before decoding, so no line can
@@ -42,12 +43,10 @@ CONTROL_OPS = ("cancel", "stop", "status", "subscribe", "quit")
 FIELDS = {"click": {"u", "v"}, "grasp": {"category"}, "cancel": {"id"}}
 
 
-class InstructionError(Exception):
+class InstructionError(CodedError):
     """A line that is not a valid instruction; ``reason`` is the rejection code."""
 
-    def __init__(self, reason: Rejection, message: str):
-        super().__init__(message)
-        self.reason = Rejection(reason)
+    REASONS = Rejection
 
 
 @dataclass(frozen=True)

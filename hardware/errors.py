@@ -43,12 +43,20 @@ class HardwareReason(ReasonCode):
     DRIVER_UNAVAILABLE = "driver_unavailable", "rosbridge answers, but the driver, its actions or the camera are silent"
 
 
-class HardwareError(Exception):
-    """A robot adapter refused a command or faulted: a HardwareReason and one line a user can act on."""
+class CodedError(Exception):
+    """An error with a reason code of its package's registry (``REASONS``) and one line a user can act on."""
 
-    def __init__(self, reason: HardwareReason | str, message: str):
+    REASONS: type[ReasonCode]
+
+    def __init__(self, reason: ReasonCode | str, message: str):
         super().__init__(message)
-        self.reason = HardwareReason(reason)
+        self.reason = self.REASONS(reason)  # ValueError for a code the registry does not hold
+
+
+class HardwareError(CodedError):
+    """A robot adapter refused a command or faulted."""
+
+    REASONS = HardwareReason
 
 
 class SceneError(ValueError):

@@ -1,7 +1,7 @@
 """The error motion raises when it cannot produce a safe motion, and the registry of its reason codes."""
 from __future__ import annotations
 
-from hardware.errors import ReasonCode
+from hardware.errors import CodedError, ReasonCode
 
 
 class PlanningReason(ReasonCode):
@@ -20,9 +20,7 @@ class PlanningReason(ReasonCode):
     MOTION_IDLE = "motion_idle", "the arm reports no trajectory while one should run"
 
 
-class PlanningError(Exception):
-    """Motion planning failed: a PlanningReason and one actionable line."""
+class PlanningError(CodedError):
+    """Motion planning failed, or a planned motion did not run to its end."""
 
-    def __init__(self, reason: PlanningReason | str, message: str):
-        super().__init__(message)
-        self.reason = PlanningReason(reason)
+    REASONS = PlanningReason

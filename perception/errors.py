@@ -1,7 +1,7 @@
 """Errors raised by perception, and the registry of its reason codes."""
 from __future__ import annotations
 
-from hardware.errors import ReasonCode
+from hardware.errors import CodedError, ReasonCode
 
 
 class PerceptionReason(ReasonCode):
@@ -43,9 +43,7 @@ class PerceptionReason(ReasonCode):
     NO_SIMULATION = "no_simulation", "simulated trial checks need a simulation that is not there"
 
 
-class PerceptionError(Exception):
-    """A perception step failed or was given bad input: a PerceptionReason and one line naming the input."""
+class PerceptionError(CodedError):
+    """A perception step failed or was given bad input (the message names the input)."""
 
-    def __init__(self, reason: PerceptionReason | str, message: str):
-        super().__init__(message)
-        self.reason = PerceptionReason(reason)
+    REASONS = PerceptionReason
