@@ -3,10 +3,13 @@
 Openings go to ``/<prefix>_driver/fingers_action/finger_positions`` as finger
 units (``hardware.kinova.units``: units -> angle -> the jaco2.toml opening
 table); measured positions come from ``out/finger_position``. The driver ends
-a finger goal as *succeeded* when the fingers reach it (within 64 units) and as
-*preempted* when they stall for half a second, which is what a grasped object
-does. "Holds an object" is read from the positions: a close finished with both
-fingers short of the commanded position by more than HOLD_MARGIN_UNITS.
+a finger goal as *succeeded* when the fingers reach it (within 64 units) and,
+when they stall for half a second (what a grasped object does), as *aborted*
+(current kinova-ros, ``kinova_fingers_action.cpp``) or *preempted* (older
+releases): a close that stalled after the fingers moved is a finished close,
+not a driver error. "Holds an object" is read from the positions: a close
+finished with both fingers short of the commanded position by more than
+HOLD_MARGIN_UNITS.
 
 The kinova-ros finger action has no force input (the fingers close under the
 arm's own current limit), so ``close(force)`` cannot honour a grip force; it
@@ -49,6 +52,7 @@ class KinovaGripper:
         self._pending_goal: dict | None = None  # waiting for in/start
         self._goal: GoalHandle | None = None
         self._commanded_at = 0.0
+        self._units_at_command: float | None = None
         self._finished = True
         self._problem: HardwareError | None = None  # why the last command ended short
         self._action = ActionClient(bridge, driver.topic("fingers_action/finger_positions"), "kinova_msgs/SetFingersPositionAction")
@@ -95,6 +99,7 @@ class KinovaGripper:
             self._pending_goal = {"fingers": {"finger1": units, "finger2": units, "finger3": 0.0}}
             self._goal, self._finished, self._problem = None, False, None
             self._commanded_at = time.monotonic()
+            self._units_at_command = float(np.mean(self._measured)) if self._measured is not None else None
             self._advance()
 
     def _finish(self, problem: HardwareError | None = None) -> None:
@@ -114,7 +119,7 @@ class KinovaGripper:
                 return
             self._goal, self._pending_goal = goal, None
         goal = self._goal
-        if goal.state in (SUCCEEDED, PREEMPTED):  # reached, or stalled (on an object)
+        if goal.state in (SUCCEEDED, PREEMPTED) or (goal.state == ABORTED and self._stalled_closing()):
             if self._measured_at > goal.ended_at:  # the positions read now are those the goal ended at
                 self._finish()
                 return
@@ -137,6 +142,13 @@ class KinovaGripper:
         if now - self._commanded_at > GOAL_TIMEOUT_S:
             self._cancel_quietly(goal)
             self._finish(HardwareError(HardwareReason.TIMEOUT, f"the fingers did not finish within {GOAL_TIMEOUT_S:g} s"))
+
+    def _stalled_closing(self) -> bool:
+        """A close the driver aborted after the fingers had moved: they stalled (on an object), as kinova-ros
+        reports it. An abort before they moved (the arm stopped, a driver fault) stays a driver error."""
+        if not self._closing or self._measured is None or self._units_at_command is None:
+            return False
+        return float(np.mean(self._measured)) - self._units_at_command > HOLD_MARGIN_UNITS
 
     def _cancel_quietly(self, goal: GoalHandle) -> None:
         try:

@@ -201,7 +201,7 @@ class RosbridgeSimServer:
 
     def __init__(self, scene="single", seed: int = 0, speed: float = 1.0, prefix: str = "j2s6s200",
                  camera_size: tuple[int, int] = (320, 240), depth_noise: bool = False, state_hz: float = 20.0,
-                 camera_hz: float = 3.0, cell: SimWorkcell | None = None):
+                 camera_hz: float = 3.0, cell: SimWorkcell | None = None, finger_stall_state: int = ABORTED):
         self.cell = cell or SimWorkcell(scene, seed=seed, depth_noise=depth_noise, camera_size=camera_size)
         self.speed = float(speed)
         self.prefix = prefix
@@ -213,6 +213,9 @@ class RosbridgeSimServer:
         self.cancels: list[str] = []
         self.service_calls: list[str] = []
         self.api_stopped = False
+        # How the finger action ends a goal whose fingers stall short of it: kinova-ros noetic-devel's
+        # kinova_fingers_action.cpp aborts it; older releases pre-empted it.
+        self.finger_stall_state = finger_stall_state
         self._lock = threading.RLock()
         self._clients: list[_Client] = []
         self._subscriptions: dict[str, dict[_Client, dict]] = {}  # topic -> client -> {"throttle", "last"}
@@ -462,7 +465,7 @@ class RosbridgeSimServer:
                 units = finger_units_from_angle(self.cell.gripper.finger_angles())
                 reached = bool(np.all(np.abs(units - self._finger_target) <= FINGER_TOLERANCE))
                 result = {"fingers": {"finger1": float(units[0]), "finger2": float(units[1]), "finger3": 0.0}}
-                self._fingers.finish(fingers, SUCCEEDED if reached else PREEMPTED, "" if reached else "stalled", result)
+                self._fingers.finish(fingers, SUCCEEDED if reached else self.finger_stall_state, "", result)
                 self._active_fingers = None
 
     def _on_service(self, client: _Client, message: dict) -> None:

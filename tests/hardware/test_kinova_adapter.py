@@ -9,6 +9,7 @@ import pytest
 
 from hardware.errors import HardwareError
 from hardware.kinova import connect, write_calibration
+from hardware.kinova.actionlib import ABORTED
 from hardware.sim import ObjectSpec, SceneSpec
 from hardware.types import JointTrajectory, MotionState
 from tests.hardware.helpers import BOX_XY, smooth_trajectory, top_down_ik
@@ -63,6 +64,7 @@ def robot(server, calibration):
     yield robot
     robot.shutdown()
     server.reject_trajectories, server.ignore_trajectories = None, False
+    server.finger_stall_state = ABORTED
 
 
 def test_joint_state_is_read_in_radians(server, robot):
@@ -138,7 +140,11 @@ def test_a_goal_the_driver_never_answers_times_out(server, robot):
     assert status.state == MotionState.FAULT and status.reason.startswith("timeout")
 
 
-def test_gripper_open_close_and_holds(server, robot):
+@pytest.mark.parametrize("stall", ["aborted", "preempted"])  # kinova-ros now, and older releases
+def test_gripper_open_close_and_holds(server, robot, stall):
+    from hardware.kinova.actionlib import ABORTED, PREEMPTED
+
+    server.finger_stall_state = {"aborted": ABORTED, "preempted": PREEMPTED}[stall]
     gripper = robot.gripper
     status = settle_gripper(gripper)
     assert status.opening == pytest.approx(gripper.max_opening, abs=2e-3)
