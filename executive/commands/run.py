@@ -11,6 +11,7 @@ once (130 / 143), reporting the withdrawn instructions as ``interrupted``.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 from pathlib import Path
@@ -125,15 +126,19 @@ def run(args: argparse.Namespace) -> int:
         log = TextSink.to_file(args.events) if args.events else None
     except OSError as exc:
         raise UserError(f"--events {args.events}: cannot write the event log there ({exc.strerror})") from None
+    if args.gui and not os.environ.get("DISPLAY"):
+        raise UserError("--gui needs a display (DISPLAY is not set): run without --gui, or under xvfb-run")
+    events_out, saved_stdout = _events_stream(args.gui)
     try:
         stack = _build_stack(args, kinova)
     except BaseException:
         if log is not None:
             log.close()
+        _restore_stdout(events_out, saved_stdout)
         raise
     if stack.detector is None:
         print(f"executive run: warning: {stack.detector_error}; category instructions will be rejected", file=sys.stderr)
-    stdout = TextSink(sys.stdout)
+    stdout = TextSink(events_out)
     if log is None:
         log = stdout
     else:  # the stdin user still sees its own acks and results
@@ -161,6 +166,32 @@ def run(args: argparse.Namespace) -> int:
             server.close()
         stack.close()
         log.close()
+        _restore_stdout(events_out, saved_stdout)
+
+
+def _events_stream(gui: bool):
+    """(the stream events are written to, the saved stdout descriptor or None).
+
+    pybullet's GUI prints onto file descriptor 1 from C ("startThreads creating 1 threads..."), which would
+    land in the JSON event stream: with --gui the events get their own copy of stdout and descriptor 1 is
+    pointed at stderr for as long as the run lasts.
+    """
+    if not gui:
+        return sys.stdout, None
+    sys.stdout.flush()
+    saved = os.dup(1)
+    events = os.fdopen(os.dup(1), "w", buffering=1, encoding="utf-8")
+    os.dup2(2, 1)
+    return events, saved
+
+
+def _restore_stdout(events_out, saved: int | None) -> None:
+    if saved is None:
+        return
+    sys.stdout.flush()
+    events_out.close()
+    os.dup2(saved, 1)
+    os.close(saved)
 
 
 def _build_stack(args: argparse.Namespace, kinova: bool):

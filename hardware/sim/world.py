@@ -22,6 +22,8 @@ TABLE_RGBA = (0.55, 0.55, 0.55, 1.0)
 PACING_SLACK_S = 0.1  # realtime mode: simulated time may lag the wall clock this much before pacing restarts
 
 
+GUI_CAMERA_DISTANCE, GUI_CAMERA_YAW, GUI_CAMERA_PITCH = 1.0, 0.0, -50.0  # m, deg, deg
+
 class SimWorld:
     """One pybullet client with the workcell's physics settings and a table whose top is z = 0."""
 
@@ -46,6 +48,11 @@ class SimWorld:
         )
         if gui:
             pb.configureDebugVisualizer(pb.COV_ENABLE_GUI, 0, physicsClientId=self.client)
+            # pybullet's default view shows the workcell small in a corner: face the arm across the table.
+            cx, cy = cfg["workcell"]["table_centre"]
+            pb.resetDebugVisualizerCamera(cameraDistance=GUI_CAMERA_DISTANCE, cameraYaw=GUI_CAMERA_YAW,
+                                          cameraPitch=GUI_CAMERA_PITCH, cameraTargetPosition=[cx, cy, 0.0],
+                                          physicsClientId=self.client)
         self.steps = 0
         self._controllers: list[Callable[[], None]] = []
         self._owed_steps = 0.0
