@@ -117,6 +117,8 @@ class Runner:
         stopped, the instruction reports ``internal_error``, and the tree starts over at the next instruction."""
         try:
             self.tree.tick()
+        except BrokenPipeError:
+            raise
         except Exception as exc:
             self.stack.robot.arm.stop()
             print(f"executive: internal error in the tree: {bug_line(exc)}", file=sys.stderr)
@@ -231,6 +233,8 @@ class Runner:
         """Answer one line with exactly one ack (none for a blank line), whatever the line holds."""
         try:
             self._handle_line(line, client)
+        except BrokenPipeError:
+            raise  # the reader of stdout went away: the command ends (executive.cli), the arm stopped by run()
         except Exception as exc:  # a bug costs this line its instruction, never the executive or other clients
             print(f"executive: internal error handling a line from {client}: {bug_line(exc)}", file=sys.stderr)
             self._reject(client, Rejection.INTERNAL_ERROR, bug_line(exc), line)
