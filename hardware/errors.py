@@ -31,6 +31,7 @@ class HardwareReason(ReasonCode):
     STOPPED = "stopped", "the motion was halted by a stop"
     GOAL_REJECTED = "goal_rejected", "the driver's action server rejected the trajectory"
     DRIVER_ERROR = "driver_error", "the driver aborted or ended the motion on its own"
+    NOT_ARRIVED = "not_arrived", "the driver reported success, but the measured joints are short of the trajectory's end"
     TIMEOUT = "timeout", "the driver did not answer, fell silent, or the motion overran"
     CONNECTION_LOST = "connection_lost", "the connection to the robot dropped"
     CLOSED_EMPTY = "closed_empty", "the fingers closed on nothing"

@@ -39,6 +39,10 @@ VELOCITY_TOLERANCE = 1.02  # samples may imply 2 % above the joint speed limit (
 STATE_MAX_AGE_S = 1.0  # the driver publishes joint angles at 10 Hz; a second of silence means it is gone
 ACCEPT_TIMEOUT_S = 3.0  # the action server accepts within milliseconds; it also reports status every 0.2 s
 OVERRUN_FACTOR, OVERRUN_MARGIN_S = 2.0, 4.0  # kinova-ros aborts at 2 x duration + 3 s; give up just after it
+# kinova-ros' trajectory server succeeds by the clock (start + the last time_from_start, goal constraints
+# unchecked), and velocity streaming is known to stop short: success counts only with the measured joints
+# this close to the trajectory's last point.
+ARRIVAL_TOLERANCE = 0.05  # rad
 
 
 def urdf_joint_limits(description: RobotDescription) -> JointLimits:
@@ -189,7 +193,7 @@ class KinovaArm:
         if goal.state == SUCCEEDED:
             # Succeeded once a measurement newer than the result came: a plan from joint_positions() then starts right.
             if self._measured_at > goal.ended_at:
-                self._state, self._elapsed = MotionState.SUCCEEDED, duration
+                self._arrived_or_fault(duration)
             elif now - goal.ended_at > STATE_MAX_AGE_S:
                 self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} after the trajectory ended")
             return
@@ -221,6 +225,18 @@ class KinovaArm:
         if self._elapsed > OVERRUN_FACTOR * duration + OVERRUN_MARGIN_S:
             self._cancel_quietly(goal)
             self._fault(HardwareReason.TIMEOUT, f"the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
+
+    def _arrived_or_fault(self, duration: float) -> None:
+        """SUCCEEDED when the measured joints reached the trajectory's end, else a ``not_arrived`` fault."""
+        offset = self._trajectory.positions[-1] - self._measured
+        offset = np.abs((offset + np.pi) % (2 * np.pi) - np.pi)  # continuous joints: a full turn is no offset
+        j = int(np.argmax(offset))
+        if offset[j] > ARRIVAL_TOLERANCE:
+            self._fault(HardwareReason.NOT_ARRIVED,
+                        f"the driver reported success, but {self.joint_names[j]} is {offset[j]:.3f} rad short of the "
+                        f"trajectory's end (tolerance {ARRIVAL_TOLERANCE} rad)")
+            return
+        self._state, self._elapsed = MotionState.SUCCEEDED, duration
 
     def status(self) -> MotionStatus:
         with self._lock:

@@ -216,6 +216,11 @@ class RosbridgeSimServer:
         # How the finger action ends a goal whose fingers stall short of it: kinova-ros noetic-devel's
         # kinova_fingers_action.cpp aborts it; older releases pre-empted it.
         self.finger_stall_state = finger_stall_state
+        # kinova-ros' joint_trajectory_action_server succeeds by the clock, not by position
+        # (joint_trajectory_action_server.cpp: start time + the last time_from_start); with this set, goals
+        # succeed after their duration without the arm moving, as when velocity streaming never took effect.
+        self.succeed_by_clock = False
+        self._clock_goal: tuple[dict, float] | None = None
         self._lock = threading.RLock()
         self._clients: list[_Client] = []
         self._subscriptions: dict[str, dict[_Client, dict]] = {}  # topic -> client -> {"throttle", "last"}
@@ -421,6 +426,9 @@ class RosbridgeSimServer:
         order = [trajectory["joint_names"].index(n) for n in names]
         points = trajectory["points"]
         times = np.array([seconds_from_ros(p["time_from_start"]) for p in points])
+        if self.succeed_by_clock:
+            self._clock_goal = (self._trajectory.add(goal_id, ACTIVE), self.cell.world.now() + float(times[-1]))
+            return
         positions = np.array([[p["positions"][k] for k in order] for p in points])
         velocities = np.array([[p["velocities"][k] for k in order] for p in points]) if points[0]["velocities"] else None
         try:
@@ -449,6 +457,9 @@ class RosbridgeSimServer:
         self._active_fingers = self._fingers.add(goal_id, ACTIVE)
 
     def _follow_goals(self) -> None:
+        if self._clock_goal is not None and self.cell.world.now() >= self._clock_goal[1]:
+            self._trajectory.finish(self._clock_goal[0], SUCCEEDED, "", {"error_code": 0, "error_string": ""})
+            self._clock_goal = None
         active = self._active_trajectory
         if active is not None:
             state = self.cell.arm.status()

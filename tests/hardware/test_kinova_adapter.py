@@ -65,6 +65,7 @@ def robot(server, calibration):
     robot.shutdown()
     server.reject_trajectories, server.ignore_trajectories = None, False
     server.finger_stall_state = ABORTED
+    server.succeed_by_clock = False
 
 
 def test_joint_state_is_read_in_radians(server, robot):
@@ -88,6 +89,15 @@ def test_trajectory_executes_through_the_action_server(server, robot):
              2.0, "the measurement caught up")
     robot.arm.execute(line(robot.arm, 0, -0.25, duration=1.5))
     assert finish(robot.arm).state == MotionState.SUCCEEDED
+
+
+def test_success_reported_by_the_clock_without_arriving_is_a_fault(server, robot):
+    """kinova-ros succeeds a trajectory by the clock; the adapter checks the measured joints against its end."""
+    server.succeed_by_clock = True
+    robot.arm.execute(line(robot.arm, 0, 0.3, duration=1.0))
+    status = finish(robot.arm)
+    assert status.state == MotionState.FAULT and status.reason == "not_arrived", status
+    assert "joint_1 is 0.30" in status.detail and "short of the trajectory's end" in status.detail
 
 
 @pytest.mark.parametrize("mutate, reason", [
