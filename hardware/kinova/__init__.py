@@ -38,6 +38,7 @@ __all__ = ["CameraTopics", "KinovaArm", "KinovaGripper", "RosCamera", "connect",
 DEFAULT_PREFIX = "j2s6s200"
 DEFAULT_TIMEOUT_S = 5.0
 POLL_S = 0.02
+STOP_ANSWER_S = 1.0  # at shutdown, how long the last in/stop may take to be answered before the link closes
 
 
 def _advance(dt: float) -> None:
@@ -81,6 +82,7 @@ def connect(url: str, calibration: str | Path, prefix: str = DEFAULT_PREFIX, tim
 
     def shutdown() -> None:
         arm.release()
+        driver.wait_for_stop(STOP_ANSWER_S)
         bridge.close()
 
     return Robot(arm=arm, gripper=gripper, camera=camera, now=time.monotonic, advance=_advance, shutdown=shutdown,

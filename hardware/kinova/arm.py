@@ -190,18 +190,18 @@ class KinovaArm:
                 return
             self._goal, self._goal_message = goal, None
         goal, duration = self._goal, self._trajectory.duration
-        if goal.state == SUCCEEDED:
-            # Succeeded once a measurement newer than the result came: a plan from joint_positions() then starts right.
+        if goal.state in (SUCCEEDED, ABORTED):
+            # Judged once a measurement newer than the result came (a plan from joint_positions() then starts
+            # right): arrived at the end or not. kinova-ros succeeds by the clock, and aborts at the end time a
+            # goal whose joints still move a little (its controller never fills desired velocities), so neither
+            # state says whether the arm is there.
             if self._measured_at > goal.ended_at:
-                self._arrived_or_fault(duration)
+                self._judge_arrival(goal, duration)
             elif now - goal.ended_at > STATE_MAX_AGE_S:
                 self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} after the trajectory ended")
             return
         if goal.state == REJECTED:
             self._fault(HardwareReason.GOAL_REJECTED, f"the driver rejected the trajectory ({goal.text or 'no reason given'})")
-            return
-        if goal.state == ABORTED:
-            self._fault(HardwareReason.DRIVER_ERROR, f"the driver aborted the trajectory ({goal.text or 'no reason given'})")
             return
         if goal.done:  # preempted, recalled or lost without our asking
             self._fault(HardwareReason.DRIVER_ERROR, f"the trajectory ended as {goal.state_name} ({goal.text or 'no reason given'})")
@@ -226,17 +226,20 @@ class KinovaArm:
             self._cancel_quietly(goal)
             self._fault(HardwareReason.TIMEOUT, f"the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
 
-    def _arrived_or_fault(self, duration: float) -> None:
-        """SUCCEEDED when the measured joints reached the trajectory's end, else a ``not_arrived`` fault."""
+    def _judge_arrival(self, goal: GoalHandle, duration: float) -> None:
+        """SUCCEEDED when the measured joints reached the trajectory's end, whether the driver said succeeded or
+        aborted; otherwise ``not_arrived`` (it said succeeded) or ``driver_error`` (it aborted)."""
         offset = self._trajectory.positions[-1] - self._measured
         offset = np.abs((offset + np.pi) % (2 * np.pi) - np.pi)  # continuous joints: a full turn is no offset
         j = int(np.argmax(offset))
-        if offset[j] > ARRIVAL_TOLERANCE:
+        if offset[j] <= ARRIVAL_TOLERANCE:
+            self._state, self._elapsed = MotionState.SUCCEEDED, duration
+        elif goal.state == SUCCEEDED:
             self._fault(HardwareReason.NOT_ARRIVED,
                         f"the driver reported success, but {self.joint_names[j]} is {offset[j]:.3f} rad short of the "
                         f"trajectory's end (tolerance {ARRIVAL_TOLERANCE} rad)")
-            return
-        self._state, self._elapsed = MotionState.SUCCEEDED, duration
+        else:
+            self._fault(HardwareReason.DRIVER_ERROR, f"the driver aborted the trajectory ({goal.text or 'no reason given'})")
 
     def status(self) -> MotionStatus:
         with self._lock:

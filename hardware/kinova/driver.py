@@ -28,6 +28,7 @@ class DriverNode:
         self._stopped = False
         self._start: PendingCall | None = None
         self._start_sent = 0.0
+        self._stop_call = None  # the last in/stop call (a PendingCall)
 
     def topic(self, name: str) -> str:
         return f"{self.node}/{name}"
@@ -38,9 +39,17 @@ class DriverNode:
             self._stopped = True
             self._start = None
         try:
-            self.bridge.call_service(self.topic("in/stop"))
+            self._stop_call = self.bridge.call_service(self.topic("in/stop"))
         except HardwareError:
             pass  # the connection is down: the goal cancel / reconnect logic of the arm takes over
+
+    def wait_for_stop(self, timeout: float) -> bool:
+        """Before the connection closes: let the last ``in/stop`` call be answered (at most ``timeout`` s), so it is
+        not lost in the socket when the executive exits right after a stop."""
+        deadline = time.monotonic() + timeout
+        while self._stop_call is not None and not self._stop_call.done and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self._stop_call is None or self._stop_call.done
 
     def send_when_ready(self, action, message: dict) -> tuple[object | None, HardwareError | None]:
         """(goal handle, None) once ``message`` is sent on ``action``; (None, None) while ``in/start`` is in flight;

@@ -220,6 +220,10 @@ class RosbridgeSimServer:
         # (joint_trajectory_action_server.cpp: start time + the last time_from_start); with this set, goals
         # succeed after their duration without the arm moving, as when velocity streaming never took effect.
         self.succeed_by_clock = False
+        # kinova_joint_trajectory_controller.cpp leaves desired.velocities empty, so the action server's end
+        # check aborts a goal whose joints still move above 0.01 rad/s at the end time: with this set, a goal
+        # that reaches its end is ABORTED instead of SUCCEEDED.
+        self.abort_at_end = False
         self._clock_goal: tuple[dict, float] | None = None
         self._lock = threading.RLock()
         self._clients: list[_Client] = []
@@ -464,7 +468,10 @@ class RosbridgeSimServer:
         if active is not None:
             state = self.cell.arm.status()
             if state.state == MotionState.SUCCEEDED:
-                self._trajectory.finish(active, SUCCEEDED, "", {"error_code": 0, "error_string": ""})
+                if self.abort_at_end:
+                    self._trajectory.finish(active, ABORTED, "", {"error_code": -4, "error_string": ""})
+                else:
+                    self._trajectory.finish(active, SUCCEEDED, "", {"error_code": 0, "error_string": ""})
                 self._active_trajectory = None
             elif state.state in (MotionState.FAULT, MotionState.STOPPED):
                 text = f"{state.reason}: {state.detail}"

@@ -65,7 +65,7 @@ def robot(server, calibration):
     robot.shutdown()
     server.reject_trajectories, server.ignore_trajectories = None, False
     server.finger_stall_state = ABORTED
-    server.succeed_by_clock = False
+    server.succeed_by_clock = server.abort_at_end = False
 
 
 def test_joint_state_is_read_in_radians(server, robot):
@@ -98,6 +98,20 @@ def test_success_reported_by_the_clock_without_arriving_is_a_fault(server, robot
     status = finish(robot.arm)
     assert status.state == MotionState.FAULT and status.reason == "not_arrived", status
     assert "joint_1 is 0.30" in status.detail and "short of the trajectory's end" in status.detail
+
+
+def test_an_abort_at_the_end_of_a_trajectory_that_arrived_is_a_success(server, robot):
+    """kinova-ros aborts at the end time when a joint still moves a little; an abort mid-way stays an error."""
+    server.abort_at_end = True
+    robot.arm.execute(line(robot.arm, 0, 0.2, duration=1.0))
+    assert finish(robot.arm).state == MotionState.SUCCEEDED
+    server.abort_at_end = False
+    server.reject_trajectories = None
+    robot.arm.execute(line(robot.arm, 0, -0.2, duration=3.0))
+    wait_for(lambda: robot.arm.status().elapsed > 0.3, 3.0, "the trajectory was accepted")
+    server.on_sim(server.cell.arm.stop)  # the driver stops the arm mid-way: the server aborts the goal
+    status = finish(robot.arm)
+    assert status.state == MotionState.FAULT and status.reason == "driver_error", status
 
 
 @pytest.mark.parametrize("mutate, reason", [
