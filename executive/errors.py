@@ -8,6 +8,7 @@ a tree file may name in ``recover_on`` / ``give_up_on``.
 from __future__ import annotations
 
 import traceback
+from functools import cache
 from pathlib import Path
 
 from hardware.errors import HardwareReason, ReasonCode
@@ -64,6 +65,7 @@ REGISTRIES: dict[str, type[ReasonCode]] = {
 }
 
 
+@cache
 def tree_reasons() -> dict[str, ReasonCode]:
     """Every code a failure in the tree can carry, by its string (what ``recover_on`` / ``give_up_on`` name)."""
     return {member.value: member for registry in REGISTRIES.values() for member in registry}

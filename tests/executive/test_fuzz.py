@@ -93,6 +93,27 @@ def test_the_runner_answers_every_line_with_exactly_one_ack(make_harness):
     check()
 
 
+def fuzz_file_loader(path: Path, files, load, error: type[Exception], valid) -> dict:
+    """Write each generated file to ``path`` and load it: ``valid(result)`` or one line of ``error`` naming the file."""
+    outcomes = {"loaded": 0, "refused": 0}
+
+    @SETTINGS
+    @given(files)
+    def check(data):
+        path.write_bytes(data)
+        try:
+            result = load(path)
+        except error as exc:
+            assert str(exc).startswith(str(path)) and _one_line(str(exc)), str(exc)
+            outcomes["refused"] += 1
+            return
+        assert valid(result)
+        outcomes["loaded"] += 1
+
+    check()
+    return outcomes
+
+
 # -- tree files ---------------------------------------------------------------------------------------
 ATTRIBUTE = re.compile(r'(\w+)="([^"]*)"')
 values = st.one_of(st.sampled_from(["nan", "inf", "-1", "0", "1e9", "1000000000", "{", "{}", "{frame}", "{@x}", "",
@@ -141,23 +162,8 @@ def mutated_trees(draw) -> bytes:
 def test_the_tree_loader_builds_a_tree_or_names_the_problem_in_one_line(tmp_path):
     from executive.tree_loading import load_tree
 
-    path = tmp_path / "fuzzed.xml"
-    outcomes = {"loaded": 0, "refused": 0}
-
-    @SETTINGS
-    @given(mutated_trees())
-    def check(data):
-        path.write_bytes(data)
-        try:
-            tree = load_tree(path)
-        except UserError as exc:
-            assert str(exc).startswith(str(path)) and _one_line(str(exc)), str(exc)
-            outcomes["refused"] += 1
-            return
-        assert tree.root is not None
-        outcomes["loaded"] += 1
-
-    check()
+    outcomes = fuzz_file_loader(tmp_path / "fuzzed.xml", mutated_trees(), load_tree, UserError,
+                                lambda tree: tree.root is not None)
     assert outcomes["loaded"] and outcomes["refused"]  # the mutations reach both sides of the loader
 
 
@@ -183,22 +189,8 @@ scenes = st.one_of(
 def test_the_scene_loader_gives_a_scene_or_one_clean_error(tmp_path):
     from hardware.sim.scenes import SceneSpec, load_scene_file
 
-    path = tmp_path / "fuzzed.json"
-    outcomes = {"loaded": 0, "refused": 0}
-
-    @SETTINGS
-    @given(st.one_of(scenes.map(lambda d: json.dumps(d).encode()), st.binary(max_size=200),
-                     st.integers(1, 200_000).map(lambda n: b'{"objects": ' + b"[" * n)))
-    def check(data):
-        path.write_bytes(data)
-        try:
-            spec = load_scene_file(path)
-        except SceneError as exc:
-            assert str(exc).startswith(str(path)) and _one_line(str(exc)), str(exc)
-            outcomes["refused"] += 1
-            return
-        assert isinstance(spec, SceneSpec) and spec.objects
-        outcomes["loaded"] += 1
-
-    check()
+    data = st.one_of(scenes.map(lambda d: json.dumps(d).encode()), st.binary(max_size=200),
+                     st.integers(1, 200_000).map(lambda n: b'{"objects": ' + b"[" * n))
+    outcomes = fuzz_file_loader(tmp_path / "fuzzed.json", data, load_scene_file, SceneError,
+                                lambda spec: isinstance(spec, SceneSpec) and bool(spec.objects))
     assert outcomes["refused"]
