@@ -28,6 +28,7 @@ from py_trees.parsers import behaviour_tree_xml as bt_xml
 from py_trees.ports import CONST_PREFIX, PortsMixin
 from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
+from executive.behaviours.base import REASON_PORT
 from executive.behaviours.ports import NumberPort
 from executive.errors import REGISTRIES, UserError, tree_reasons
 
@@ -215,6 +216,9 @@ def _check_ports_node(element: Element, cls) -> None:
         if attribute in inputs:
             if not _is_key(element, attribute, value):
                 data_type = inputs[attribute].data_type
+                if attribute == REASON_PORT:
+                    raise _error(element, element.file, f"{element.tag}: input port '{REASON_PORT}' reads the key the leaves "
+                                                        f"below write their failure's reason to: name it, like reason=\"{{reason}}\"")
                 if data_type not in VALUE_TYPES:
                     type_name = getattr(data_type, "__name__", str(data_type))
                     raise _error(element, element.file, f"{element.tag}: input port '{attribute}' carries a {type_name} "
@@ -424,6 +428,28 @@ def check_data_flow(root: py_trees.behaviour.Behaviour, validator: _Validator) -
             )
 
 
+def check_reason_wiring(root: py_trees.behaviour.Behaviour, validator: _Validator) -> None:
+    """A node that chooses by reason (a ``reason`` input) must see every failure below it: each leaf below
+    writes its ``reason`` output to the key that node reads, or a misrouted failure would silently never match."""
+    named = _element_lines(validator)
+    for chooser in root.iterate():
+        if not isinstance(chooser, PortsMixin) or REASON_PORT not in chooser.input_ports() or not chooser.children:
+            continue
+        key = chooser._get_blackboard_key(REASON_PORT)
+        for leaf in chooser.iterate():
+            if leaf is chooser or not isinstance(leaf, PortsMixin) or REASON_PORT not in leaf.output_ports():
+                continue
+            if leaf._get_blackboard_key(REASON_PORT) != key:
+                label = leaf.name.rsplit(".", 1)[-1]
+                elements = named.get(label, [])
+                raise _error(
+                    elements[0] if len(elements) == 1 else None, validator.path,
+                    f"{leaf.behaviour_class_name} '{label}': its failures' reason is not seen by "
+                    f"{chooser.behaviour_class_name} '{chooser.name.rsplit('.', 1)[-1]}' above it: "
+                    f"wire both to one key, like reason=\"{{reason}}\" (through any SubTree between them)",
+                )
+
+
 def load_tree(path: Path | str | None = None, registry: dict | None = None) -> py_trees.trees.BehaviourTree:
     """Validate, then build the tree with py_trees' XML parser; the blackboard starts empty."""
     if registry is None:
@@ -437,4 +463,5 @@ def load_tree(path: Path | str | None = None, registry: dict | None = None) -> p
     except (ValueError, TypeError, KeyError, NotImplementedError, AssertionError, bt_xml.XMLParserError) as exc:
         raise UserError(f"{path}: {exc}") from None
     check_data_flow(root, validator)
+    check_reason_wiring(root, validator)
     return py_trees.trees.BehaviourTree(root)

@@ -11,27 +11,27 @@
     GraspVerify   -> (holds the lifted object 2 s, the paper's criterion, then asks the gripper)
                      open, retreat, then the attempt fails and is retried
   Failures that a retry cannot fix (a click on the table, a category that is
-  not in view) end the cycle at once. Every failure's reason code is on the
-  blackboard at /reason, where the recovery nodes read it.
+  not in view) end the cycle at once. Every leaf writes its failure's reason
+  code to {reason} (its reason port), where the recovery nodes read it.
 
   What a retry needs flows through the ports: the grasps that failed in this
   cycle ({failed_grasps}, which GraspVerify extends) and where a clicked
-  target was last seen ({sighting}); AwaitInstruction empties both when a
-  cycle starts. The result is assembled from the stages' events.
+  target was last seen ({sighting}); AwaitInstruction empties both, and
+  {reason}, when a cycle starts. The result is assembled from the stages' events.
 -->
 <root BTCPP_format="4" main_tree_to_execute="GraspCycle">
   <BehaviorTree ID="GraspCycle">
     <Sequence name="Cycle" memory="true">
       <AwaitInstruction name="AwaitInstruction" instruction="{instruction}" failed_grasps="{failed_grasps}"
-                        sighting="{sighting}"/>
+                        sighting="{sighting}" reason="{reason}"/>
       <Fallback name="RunOrReportFailure" memory="true">
         <Sequence name="RunAndReport" memory="true">
           <Parallel name="CancelGuard" policy="success_on_one">
             <UntilCancelled name="UntilCancelled" instruction="{instruction}"/>
-            <BoundedRetry name="Attempts" attempts="3"
+            <BoundedRetry name="Attempts" attempts="3" reason="{reason}"
                           give_up_on="no_object_at_point,target_not_found,unknown_category,bad_prompt">
               <SubTree ID="Attempt" name="Attempt" instruction="{instruction}" failed_grasps="{failed_grasps}"
-                       sighting="{sighting}" frame="{frame}" mask="{mask}"/>
+                       sighting="{sighting}" frame="{frame}" mask="{mask}" reason="{reason}"/>
             </BoundedRetry>
           </Parallel>
           <ReportResult name="ReportSuccess" instruction="{instruction}" success="true" frame="{frame}" mask="{mask}"/>
@@ -44,41 +44,41 @@
   <!-- One attempt: from a clear view to the object placed in the drop zone. -->
   <BehaviorTree ID="Attempt">
     <Sequence name="Steps" memory="true">
-      <OpenGripper name="OpenGripper"/>
-      <GoHome name="ClearView"/>
+      <OpenGripper name="OpenGripper" reason="{reason}"/>
+      <GoHome name="ClearView" reason="{reason}"/>
       <Retry name="RePerceive" num_failures="3">
-        <Perceive name="Perceive" frame="{frame}" maps="{maps}"/>
+        <Perceive name="Perceive" frame="{frame}" maps="{maps}" reason="{reason}"/>
       </Retry>
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
                     failed_grasps="{failed_grasps}" seen_before="{sighting}" seen="{sighting}"
-                    mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}"/>
-      <RecoveryNode name="PlanOrNextCandidate" retries="4"
+                    mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}" reason="{reason}"/>
+      <RecoveryNode name="PlanOrNextCandidate" retries="4" reason="{reason}"
                     recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked,bad_grasp">
         <Sequence name="PoseAndPlan" memory="true">
           <Fallback name="CorrectOrRaw" memory="true">
             <CorrectPose name="CorrectPose" frame="{frame}" mask="{mask}" candidates="{candidates}"
                          candidate_index="{candidate_index}" failed_grasps="{failed_grasps}"
-                         raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>
+                         raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}" reason="{reason}"/>
             <UseRawGrasp name="RawGrasp" frame="{frame}" mask="{mask}" candidates="{candidates}"
-                         candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}"/>
+                         candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}" reason="{reason}"/>
           </Fallback>
-          <Plan name="Plan" grasp_pose="{grasp_pose}" plan="{plan}"/>
+          <Plan name="Plan" grasp_pose="{grasp_pose}" plan="{plan}" reason="{reason}"/>
         </Sequence>
-        <NextCandidate name="NextCandidate" candidates="{candidates}" index="{candidate_index}" next_index="{candidate_index}"/>
+        <NextCandidate name="NextCandidate" candidates="{candidates}" index="{candidate_index}" next_index="{candidate_index}" cause="{reason}" reason="{reason}"/>
       </RecoveryNode>
-      <Execute name="Pick" plan="{plan}" phase="pick"/>
-      <Execute name="Lift" plan="{plan}" phase="lift"/>
+      <Execute name="Pick" plan="{plan}" phase="pick" reason="{reason}"/>
+      <Execute name="Lift" plan="{plan}" phase="lift" reason="{reason}"/>
       <Fallback name="VerifyOrRelease" memory="true">
         <GraspVerify name="GraspVerify" settle_s="2.0" raw_grasp="{raw_grasp}" grasp="{grasp}"
-                     failed_before="{failed_grasps}" failed_after="{failed_grasps}"/>
+                     failed_before="{failed_grasps}" failed_after="{failed_grasps}" reason="{reason}"/>
         <SuccessIsFailure name="ReleaseThenRetry">
           <Sequence name="Release" memory="true">
-            <OpenGripper name="Drop"/>
-            <Retreat name="Retreat" distance="0.10"/>
+            <OpenGripper name="Drop" reason="{reason}"/>
+            <Retreat name="Retreat" distance="0.10" reason="{reason}"/>
           </Sequence>
         </SuccessIsFailure>
       </Fallback>
-      <Execute name="Place" plan="{plan}" phase="place"/>
+      <Execute name="Place" plan="{plan}" phase="place" reason="{reason}"/>
     </Sequence>
   </BehaviorTree>
   <!-- Node types and ports for Groot2, as printed by the nodes-model option of `executive show`. -->
@@ -87,8 +87,10 @@
       <output_port name="instruction" type="Instruction">the instruction this cycle serves</output_port>
       <output_port name="failed_grasps" type="tuple">Grasp2D that failed in this cycle: none yet</output_port>
       <output_port name="sighting" type="TargetSighting">where the target was last seen: nowhere yet</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Decorator ID="BoundedRetry">
+      <input_port name="reason" type="str">the key the leaves below write their failure's reason to</input_port>
       <input_port name="attempts" default="3"/>
       <input_port name="give_up_on" default=""/>
     </Decorator>
@@ -101,13 +103,16 @@
       <output_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</output_port>
       <output_port name="grasp" type="Grasp2D">the grasp to execute (corrected or raw)</output_port>
       <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="Execute">
       <input_port name="plan" type="PickPlacePlan"></input_port>
       <input_port name="phase" type="str" default="pick">pick | lift | place</input_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="GoHome">
       <input_port name="tolerance" type="float" default="0.02">rad per joint counted as home</input_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="GraspVerify">
       <input_port name="settle_s" type="float" default="0.3">robot seconds to wait before checking</input_port>
@@ -117,23 +122,30 @@
       <input_port name="grasp" type="Grasp2D">the grasp executed (corrected or raw)</input_port>
       <input_port name="failed_before" type="tuple">Grasp2D that failed earlier in this cycle</input_port>
       <output_port name="failed_after" type="tuple">those, and this grasp if it failed</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="NextCandidate">
       <input_port name="candidates" type="list"></input_port>
       <input_port name="index" type="int"></input_port>
+      <input_port name="cause" type="str">the reason the last candidate failed</input_port>
       <output_port name="next_index" type="int"></output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="OpenGripper">
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="Perceive">
       <output_port name="frame" type="RGBDFrame">the RGB-D frame perceived</output_port>
       <output_port name="maps" type="GraspMaps">grasp quality / angle / width per pixel</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="Plan">
       <input_port name="grasp_pose" type="GraspPose"></input_port>
       <output_port name="plan" type="PickPlacePlan">pick / lift / place steps</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Control ID="RecoveryNode">
+      <input_port name="reason" type="str">the key the leaves below write their failure's reason to</input_port>
       <input_port name="retries" default="3"/>
       <input_port name="recover_on" default=""/>
     </Control>
@@ -142,9 +154,11 @@
       <input_port name="success" type="bool" default="True">whether this branch reports a success</input_port>
       <input_port name="frame" type="RGBDFrame">the latest frame, drawn with --save-images</input_port>
       <input_port name="mask" type="TargetMask">the latest target mask, drawn with it</input_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="Retreat">
       <input_port name="distance" type="float" default="0.1">m, straight up</input_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="SelectTarget">
       <input_port name="instruction" type="Instruction"></input_port>
@@ -158,9 +172,11 @@
       <output_port name="candidates" type="list">Grasp2D candidates inside the mask, best first</output_port>
       <output_port name="candidate_index" type="int">the candidate being tried</output_port>
       <output_port name="seen" type="TargetSighting">where the clicked target is seen now</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="UntilCancelled">
       <input_port name="instruction" type="Instruction"></input_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="UseRawGrasp">
       <input_port name="frame" type="RGBDFrame"></input_port>
@@ -170,6 +186,7 @@
       <output_port name="raw_grasp" type="Grasp2D">the candidate as the network proposed it</output_port>
       <output_port name="grasp" type="Grasp2D">the grasp to execute (corrected or raw)</output_port>
       <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
+      <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
   </TreeNodesModel>
 </root>

@@ -4,14 +4,14 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import NO_REASON, REASON_PORT, StageBehaviour
 from executive.instructions import Instruction
 from perception.types import TargetSighting
 
 
 class AwaitInstruction(StageBehaviour):
     """RUNNING until an instruction is queued; then starts its cycle: outputs the instruction and the cycle's
-    empty memory (no grasp has failed, the target has not been seen)."""
+    empty memory (no grasp has failed, the target has not been seen, no reason)."""
 
     INPUT_PORTS: dict = {}
     OUTPUT_PORTS = {
@@ -24,7 +24,7 @@ class AwaitInstruction(StageBehaviour):
         instruction = self.stack.instructions.take_next()
         if instruction is None:
             return Status.RUNNING
-        self._reason_board.set(None)
+        self._set_output(REASON_PORT, NO_REASON)
         self._set_output("instruction", instruction)
         self._set_output("failed_grasps", ())
         self._set_output("sighting", TargetSighting())

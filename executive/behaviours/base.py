@@ -7,8 +7,11 @@ Conventions the leaves follow (py_trees idioms):
 - ``setup(stack=...)`` receives the :class:`executive.stack.Stack`.
 - ``initialise`` starts work (a worker job or a command to the robot),
   ``update`` polls and returns at once, ``terminate(INVALID)`` cancels.
-- A FAILURE writes its reason code (a registry member) to the blackboard key
-  ``/reason``, which the recovery nodes read, and to the stage's end event.
+- A FAILURE writes its reason code (a registry member) to the leaf's ``reason``
+  output port, and to the stage's end event. The tree file wires that port to
+  the key its recovery nodes read (Nav2's ``error_code_id`` ports), like
+  ``reason="{reason}"``; the loader refuses a leaf below a recovery node whose
+  failures that node would not see.
 - What a leaf wants in the cycle's result it puts in its stage's end event
   (``report``); executive.results assembles the result from those events.
 """
@@ -20,15 +23,16 @@ from concurrent.futures import Future
 from typing import Any, Callable
 
 import py_trees
-from py_trees.common import Access, Status
-from py_trees.ports import BehaviourWithPorts
+from py_trees.common import Status
+from py_trees.ports import BehaviourWithPorts, PortInformation
 
 from executive.errors import CycleReason, bug_line
 from hardware.errors import HardwareError, ReasonCode
 from motion.errors import PlanningError
 from perception.errors import PerceptionError
 
-REASON_KEY = "/reason"
+REASON_PORT = "reason"
+NO_REASON = ""  # what a reason key holds before anything failed (ports carry no None)
 
 
 def stage_label(name: str) -> str:
@@ -36,35 +40,27 @@ def stage_label(name: str) -> str:
     return name.rsplit(".", 1)[-1]
 
 
-class ReasonBoard:
-    """Access to the shared ``/reason`` blackboard key (WRITE access also reads)."""
-
-    def __init__(self, owner: py_trees.behaviour.Behaviour, access: Access):
-        self._client = owner.attach_blackboard_client(name=f"{owner.name}/reason")
-        self._client.register_key(key=REASON_KEY, access=access)
-
-    def get(self) -> ReasonCode | None:
-        return self._client.get(REASON_KEY) if self._client.exists(REASON_KEY) else None
-
-    def set(self, reason: ReasonCode | None) -> None:
-        self._client.set(REASON_KEY, reason)
-
-
 class StageBehaviour(BehaviourWithPorts):
     """Base of the project's leaves (abstract: declares no ports, so it is not registered as a tag).
 
     Subclasses set ``STAGE`` to the stage name used in events (None: no stage
-    events, for guards and the instruction wait).
+    events, for guards and the instruction wait). Every concrete leaf gets the
+    ``reason`` output port besides those it declares.
     """
 
     STAGE: str | None = None
+
+    def __init_subclass__(cls, **kwargs: Any):
+        if "OUTPUT_PORTS" in cls.__dict__:
+            cls.OUTPUT_PORTS = {**cls.OUTPUT_PORTS, REASON_PORT: PortInformation(
+                str, required=False, description="the reason code of this leaf's last failure, for the recovery nodes")}
+        super().__init_subclass__(**kwargs)
 
     def __init__(self, name: str, **kwargs: Any):
         super().__init__(name=name, **kwargs)
         self.stack = None
         self.reason = ""
         self.message = ""
-        self._reason_board = ReasonBoard(self, Access.WRITE)
         self._future: Future | None = None
         self._t0_wall: float | None = None
         self._t0_robot = 0.0
@@ -80,7 +76,7 @@ class StageBehaviour(BehaviourWithPorts):
     def fail(self, reason: ReasonCode, message: str = "") -> Status:
         """Record why this leaf failed and return FAILURE."""
         self.reason, self.message = reason, message or reason
-        self._reason_board.set(reason)
+        self._set_output(REASON_PORT, reason)
         self.feedback_message = f"{reason}: {self.message}"
         return Status.FAILURE
 

@@ -1,16 +1,16 @@
 """Control nodes py_trees 2.6 lacks, usable from tree files: RecoveryNode and BoundedRetry.
 
-Both choose by the failure's reason code (the ``/reason`` blackboard key),
-because the right fix depends on what failed: an unreachable grasp should
+Both choose by the failure's reason code, read from their ``reason`` input
+port: the key the leaves below them write their ``reason`` output to, because the right fix depends on what failed: an unreachable grasp should
 move on to the next candidate, not be planned again.
 """
 from typing import Any, Iterator
 
 import py_trees
-from py_trees.common import Access, Status
-from py_trees.ports import PortsMixin
+from py_trees.common import Status
+from py_trees.ports import PortInformation, PortsMixin
 
-from executive.behaviours.base import ReasonBoard
+from executive.behaviours.base import NO_REASON, REASON_PORT
 from executive.errors import tree_reasons
 from hardware.errors import ReasonCode
 
@@ -29,6 +29,9 @@ def _reason_set(text: str) -> frozenset[ReasonCode]:
     return frozenset(known[code] for code in reason_list(text))
 
 
+def _reason_input() -> dict:
+    return {REASON_PORT: PortInformation(str, description="the key the leaves below write their failure's reason to")}
+
 class RecoveryNode(PortsMixin, py_trees.composites.Composite):
     """Nav2's recovery pattern: child 1 is the task, child 2 its fix.
 
@@ -38,7 +41,7 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
     spent, or the reason is not one the fix addresses.
     """
 
-    INPUT_PORTS: dict = {}
+    INPUT_PORTS = _reason_input()
     OUTPUT_PORTS: dict = {}
     CONFIG_BOUNDS = {"retries": (0, 20)}  # checked by the tree loader
     REASON_ATTRIBUTES = ("recover_on",)  # lists of reason codes, checked against the registries by the loader
@@ -49,7 +52,6 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
             raise ValueError(f"RecoveryNode '{name}' needs exactly two children (task, recovery), got {len(self.children)}")
         self.retries = int(retries)
         self.recover_on = _reason_set(recover_on)
-        self._reason = ReasonBoard(self, Access.READ)
         self.recoveries = 0
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:
@@ -71,7 +73,7 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
             if child is task:
                 if child.status == Status.SUCCESS:
                     break
-                reason = self._reason.get()
+                reason = self.get_input(REASON_PORT, default=NO_REASON)
                 if self.recoveries >= self.retries or (self.recover_on and reason not in self.recover_on):
                     break
                 self.current_child = fix
@@ -91,7 +93,7 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
     Each attempt it starts is an ``attempt`` event (instruction id, attempt number), which the result counts.
     """
 
-    INPUT_PORTS: dict = {}
+    INPUT_PORTS = _reason_input()
     OUTPUT_PORTS: dict = {}
     CONFIG_BOUNDS = {"attempts": (1, 20)}  # checked by the tree loader
     REASON_ATTRIBUTES = ("give_up_on",)
@@ -100,7 +102,6 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
         super().__init__(name=name, child=child, **kwargs)
         self.attempts = int(attempts)
         self.give_up_on = _reason_set(give_up_on)
-        self._reason = ReasonBoard(self, Access.READ)
         self.stack = None
         self.failures = 0
 
@@ -126,7 +127,7 @@ class BoundedRetry(PortsMixin, py_trees.decorators.Decorator):
         if self.decorated.status != Status.FAILURE:
             return self.decorated.status
         self.failures += 1
-        if self.failures >= self.attempts or self._reason.get() in self.give_up_on or self._withdrawn():
+        if self.failures >= self.attempts or self.get_input(REASON_PORT, default=NO_REASON) in self.give_up_on or self._withdrawn():
             return Status.FAILURE
         self._announce_attempt()
         return Status.RUNNING

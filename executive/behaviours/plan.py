@@ -4,7 +4,7 @@ from __future__ import annotations
 from py_trees.common import Status
 from py_trees.ports import PortInformation
 
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import NO_REASON, StageBehaviour
 from executive.errors import CycleReason
 from motion.planning import PickPlacePlan
 from perception.types import GraspPose
@@ -40,14 +40,15 @@ class NextCandidate(StageBehaviour):
     """Moves to the next grasp candidate; when none is left it fails, keeping the reason that exhausted them."""
 
     STAGE = "next_candidate"
-    INPUT_PORTS = {"candidates": PortInformation(list), "index": PortInformation(int)}
+    INPUT_PORTS = {"candidates": PortInformation(list), "index": PortInformation(int),
+                   "cause": PortInformation(str, required=False, description="the reason the last candidate failed")}
     OUTPUT_PORTS = {"next_index": PortInformation(int)}
 
     def update(self) -> Status:
         index = self.get_input("index") + 1
         candidates = self.get_input("candidates")
         if index >= len(candidates):
-            cause = self._reason_board.get()
+            cause = self.get_input("cause", default=NO_REASON)
             return self.fail(cause or CycleReason.CANDIDATES_EXHAUSTED, f"all {len(candidates)} grasp candidates failed ({cause})")
         self._set_output("next_index", index)
         return Status.SUCCESS

@@ -52,7 +52,7 @@ def test_an_events_path_that_is_a_folder_is_refused_before_the_stack_is_built(tm
     ('<Sequence>&x;<OpenGripper/></Sequence>', ":1: a DOCTYPE is not allowed in a tree file"),
     ("<Sequence>" * 1500 + "<OpenGripper/>" + "</Sequence>" * 1500, ":1: elements nested deeper than 64 levels"),
     ('<GraspVerify settle_s="nan"/>', "GraspVerify: input port 'settle_s' must be 0..30, got 'nan'"),
-    ('<BoundedRetry attempts="1000000000"><OpenGripper/></BoundedRetry>',
+    ('<BoundedRetry attempts="1000000000" reason="{reason}"><OpenGripper/></BoundedRetry>',
      "BoundedRetry: attribute 'attempts' must be 1..20, got '1000000000'"),
     ('<Timeout duration="inf"><OpenGripper/></Timeout>', "Timeout: attribute 'duration' must be 0..86400, got 'inf'"),
 ])

@@ -53,7 +53,7 @@ def test_click_cycle_stage_order_and_blackboard(make_harness):
     # The place pose puts the object's centre, not the tool, over the drop zone.
     placed_centre = plan.T_base_place[:2, 3] + (pose.target_center - pose.position)[:2]
     np.testing.assert_allclose(placed_centre, h.stack.planner.config.place[:2], atol=1e-6)
-    assert after["Place"]["/reason"] is None
+    assert after["Place"]["/reason"] == ""  # emptied when the cycle started, and nothing failed since
     # The result carries both grasps in pixels and the base frame, and per-stage timings.
     assert result["raw_grasp"]["pixels"]["u"] == pytest.approx(candidates[0].center[0])
     assert {"x", "y", "z", "yaw", "opening"} <= set(result["corrected_grasp"]["base"])

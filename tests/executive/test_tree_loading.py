@@ -58,7 +58,7 @@ def test_default_tree_is_found_without_arguments():
         ('<SubTree ID="Atempt"/>', 5, ["missing subtree 'Atempt'", "defined: Main"]),
         ('<Retry name="R" num_failures="x">' + GOOD_LEAF + "</Retry>", 5, ["'num_failures' expects int"]),
         ('<Retry name="R">' + GOOD_LEAF + "</Retry>", 5, ["missing required attribute 'num_failures'"]),
-        ('<BoundedRetry name="B" attempts="3"/>', 5, ["exactly one child"]),
+        ('<BoundedRetry name="B" attempts="3" reason="{reason}"/>', 5, ["exactly one child"]),
         ('<Parallel name="P" policy="success_on_most">' + GOOD_LEAF + "</Parallel>", 5, ["policy expects one of"]),
         ("<Perceive name='P' frame='{frame}' maps='{maps}'>", 6, ["XML syntax error", "mismatched tag"]),  # unclosed: </Sequence> on line 6
     ],
@@ -79,6 +79,21 @@ def test_an_input_nobody_writes_is_rejected_with_its_line(tmp_path):
     line = next(i for i, l in enumerate(text.splitlines(), 1) if "{grasp_poze}" in l)
     path = write(tmp_path, text)
     with pytest.raises(UserError, match=rf"^{path}:{line}: Plan 'Plan': input port 'grasp_pose' reads /Attempt/grasp_poze, which no node writes"):
+        load_tree(path)
+
+
+@pytest.mark.parametrize("where, old, new", [
+    ("a leaf", '<Plan name="Plan" grasp_pose="{grasp_pose}" plan="{plan}" reason="{reason}"/>',
+     '<Plan name="Plan" grasp_pose="{grasp_pose}" plan="{plan}"/>'),
+    ("a subtree", 'mask="{mask}" reason="{reason}"/>', 'mask="{mask}"/>'),
+])
+def test_a_failure_reason_its_recovery_node_would_not_see_is_rejected(tmp_path, where, old, new):
+    text = (TREES / "grasp_cycle.xml").read_text()
+    assert old in text
+    path = write(tmp_path, text.replace(old, new))
+    expected = ("Plan 'Plan': its failures' reason is not seen by RecoveryNode 'PlanOrNextCandidate'" if where == "a leaf"
+                else "OpenGripper 'OpenGripper': its failures' reason is not seen by BoundedRetry 'Attempts'")
+    with pytest.raises(UserError, match=rf"^{path}:\d+: {expected} above it: wire both to one key"):
         load_tree(path)
 
 
