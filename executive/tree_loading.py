@@ -30,16 +30,12 @@ from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
 from executive.behaviours.base import REASON_PORT
 from executive.behaviours.ports import NumberPort
+from executive.behaviours.standard import OLD_ATTRIBUTES, OLD_SPELLINGS, STANDARD_NODES
 from executive.errors import REGISTRIES, UserError, tree_reasons
 
-COMPOSITE_ATTRIBUTES = {"name", "memory", "policy"}
-PARALLEL_POLICIES = ("success_on_all", "success_on_one", "success_on_selected")
 NON_CONFIG_PARAMETERS = {"self", "name", "child", "children", "behaviour_class_name", "args", "kwargs"}
 MAX_TREE_DEPTH = 64  # element nesting; deeper is a generated file, and py_trees' parser recurses per level
 MAX_TREE_FILE_BYTES = 1 << 20
-# Ranges of py_trees' own decorators' arguments (the project's nodes declare theirs beside their ports).
-BUILTIN_BOUNDS = {"Retry": {"num_failures": (1, 100)}, "Repeat": {"num_success": (-1, 10_000)},
-                  "Timeout": {"duration": (0.0, 86_400.0)}}
 VALUE_TYPES = (str, int, float, bool)  # what a tree file can write as a port's value; anything else comes by key
 CONSTANT_KEY_SUFFIX = "__const"  # py_trees' key for a port given a value in the file (PortsMixin._constant_storage_key)
 
@@ -110,17 +106,34 @@ def read_elements(path: Path) -> Element:
     return roots[0]
 
 
+def _old_spelling(tag: str, nodes: dict) -> str:
+    """What to write instead of a py_trees built-in that is not BehaviorTree.CPP v4's (a py_trees-only
+    decorator, or a standard node spelt in another case)."""
+    if tag in OLD_SPELLINGS:
+        return f"{tag} is py_trees' spelling; BehaviorTree.CPP v4 writes {OLD_SPELLINGS[tag]}"
+    same = [name for name in nodes if name.lower() == tag.lower()]
+    if same:
+        return f"unknown node type '{tag}' (node names are case-sensitive: did you mean {same[0]}?)"
+    return (f"{tag} is a py_trees decorator that BehaviorTree.CPP v4 does not have; its control nodes: "
+            f"{', '.join(sorted(STANDARD_NODES))}")
+
+
 def _suggest(name: str, known) -> str:
     close = difflib.get_close_matches(name, list(known), n=1)
     return f" (did you mean {close[0]}?)" if close else ""
 
 
+def _own_classes(cls) -> list[type]:
+    """The MRO's classes that define ``__init__``, without py_trees' own: the parameters of py_trees' bases
+    (a Sequence's memory, a Retry's num_failures) are set by the project's class, not by the tree file."""
+    return [klass for klass in cls.__mro__
+            if "__init__" in vars(klass) and not klass.__module__.startswith(("py_trees.", "builtins"))]
+
+
 def _type_hints(cls) -> dict:
     """Resolved constructor type hints along the MRO (string annotations evaluated), most derived first."""
     hints: dict = {}
-    for klass in cls.__mro__:
-        if klass is object or "__init__" not in vars(klass):
-            continue
+    for klass in _own_classes(cls):
         try:
             resolved = typing.get_type_hints(klass.__init__)
         except Exception:  # an unresolvable annotation: fall back to what py_trees reads
@@ -133,9 +146,7 @@ def _type_hints(cls) -> dict:
 def _config_parameters(cls) -> dict[str, inspect.Parameter]:
     """Constructor parameters a tree file may set as attributes (plain configuration)."""
     parameters = {}
-    for klass in cls.__mro__:
-        if klass is object or "__init__" not in vars(klass):
-            continue
+    for klass in _own_classes(cls):
         for pname, param in inspect.signature(klass.__init__).parameters.items():
             if pname in NON_CONFIG_PARAMETERS or param.kind in (param.VAR_KEYWORD, param.VAR_POSITIONAL):
                 continue
@@ -188,7 +199,7 @@ def _check_config(element: Element, cls, attributes: dict) -> None:
     """Constructor arguments: known, of the hinted type, required ones present."""
     parameters = _config_parameters(cls)
     hints = _type_hints(cls)
-    bounds = getattr(cls, "CONFIG_BOUNDS", None) or BUILTIN_BOUNDS.get(cls.__name__, {})
+    bounds = getattr(cls, "CONFIG_BOUNDS", {})
     for attribute, value in attributes.items():
         if attribute not in parameters:
             known = ", ".join(sorted(parameters)) or "none"
@@ -232,6 +243,9 @@ def _check_ports_node(element: Element, cls) -> None:
                 )
         elif attribute in parameters:
             config[attribute] = value
+        elif (element.tag, attribute) in OLD_ATTRIBUTES:
+            raise _error(element, element.file, f"{element.tag}: '{attribute}' is py_trees' dialect; "
+                                                f"{OLD_ATTRIBUTES[(element.tag, attribute)]}")
         else:
             ports = ", ".join(sorted([*inputs, *outputs, *parameters])) or "none"
             raise _error(
@@ -243,6 +257,8 @@ def _check_ports_node(element: Element, cls) -> None:
         if info.required and not info.has_default and port not in element.attrib:
             raise _error(element, element.file, f"{element.tag}: missing required input port '{port}'")
     _check_config(element, cls, config)
+    if hasattr(cls, "config_problem") and (problem := cls.config_problem(config, len(element.children))):
+        raise _error(element, element.file, f"{element.tag}: {problem}")
     is_decorator = issubclass(cls, py_trees.decorators.Decorator)
     is_composite = issubclass(cls, py_trees.composites.Composite)
     if is_decorator and len(element.children) != 1:
@@ -258,7 +274,7 @@ def _check_ports_node(element: Element, cls) -> None:
 class _Validator:
     def __init__(self, path: Path, registry: dict):
         self.path = path
-        self.registry = registry
+        self.registry = {**STANDARD_NODES, **registry}
         self.trees: dict[str, Element] = {}
         root = read_elements(path)
         if root.tag != "root":
@@ -316,12 +332,8 @@ class _Validator:
         tag = element.tag.lower()
         if element.tag in self.registry:
             _check_ports_node(element, self.registry[element.tag])
-        elif tag in bt_xml.COMPOSITE_NODES_TAGS:
-            self._check_composite(element)
-        elif tag in bt_xml.DECORATOR_NODES:
-            if len(element.children) != 1:
-                raise _error(element, element.file, f"{element.tag}: a decorator needs exactly one child, has {len(element.children)}")
-            _check_config(element, bt_xml.DECORATOR_NODES[tag], {k: v for k, v in element.attrib.items() if k != "name"})
+        elif tag in bt_xml.PARENT_NODES_TAGS:
+            raise _error(element, element.file, _old_spelling(element.tag, self.registry))
         elif tag in ("subtree", "subtreeplus"):
             subtree_id = element.attrib.get("ID")
             if subtree_id not in self.trees:
@@ -332,26 +344,44 @@ class _Validator:
             self._check_tree(subtree_id, trail)
             return
         else:
-            known = sorted([*self.registry, "Sequence", "Fallback", "Selector", "Parallel", "SubTree",
-                            *(cls.__name__ for cls in bt_xml.DECORATOR_NODES.values())])
-            raise _error(element, element.file, f"unknown node type '{element.tag}'{_suggest(element.tag, known)}")
+            raise _error(element, element.file, f"unknown node type '{element.tag}'{_suggest(element.tag, [*self.registry, 'SubTree'])}")
         for child in element.children:
             self._check(child, trail)
 
-    def _check_composite(self, element: Element) -> None:
-        for attribute, value in element.attrib.items():
-            if attribute not in COMPOSITE_ATTRIBUTES or (attribute == "policy" and element.tag.lower() != "parallel"):
-                raise _error(element, element.file, f"{element.tag}: unknown attribute '{attribute}'")
-            if attribute == "memory" and value.lower() not in ("true", "false"):
-                raise _error(element, element.file, f"{element.tag}: memory expects true or false, got {value!r}")
-            if attribute == "policy" and value not in PARALLEL_POLICIES:
-                raise _error(element, element.file, f"Parallel: policy expects one of {', '.join(PARALLEL_POLICIES)}, got {value!r}")
-        if not element.children:
-            raise _error(element, element.file, f"{element.tag}: a control node needs children")
 
 
-def nodes_model_xml(registry: dict) -> str:
-    """The registry as a BehaviorTree.CPP ``<TreeNodesModel>``, so Groot2 shows each node's ports when editing."""
+def _subtree_ports(validator: _Validator, tree_id: str) -> dict[str, str]:
+    """The ports of subtree ``tree_id``: every key a ``<SubTree ID=...>`` passes in. An input_port when no node
+    inside writes it, an output_port when only nodes inside do, an inout_port when nodes outside write it too."""
+    names = {attribute for tree in validator.trees.values() for element in _walk(tree)
+             if element.tag.lower() == "subtree" and element.attrib.get("ID") == tree_id
+             for attribute in element.attrib if attribute not in ("ID", "name", "_autoremap")}
+
+    def written(trees) -> set[str]:
+        keys = set()
+        for tree in trees:
+            for element in _walk(tree):
+                cls = validator.registry.get(element.tag)
+                if cls is not None and issubclass(cls, PortsMixin):
+                    keys |= {value[1:-1] for attribute, value in element.attrib.items()
+                             if attribute in cls.output_ports() and value.startswith("{") and value.endswith("}")}
+        return keys
+
+    inside = written([validator.trees[tree_id]])
+    outside = written([tree for other, tree in validator.trees.items() if other != tree_id])
+    return {name: ("inout_port" if name in outside else "output_port") if name in inside else "input_port"
+            for name in sorted(names)}
+
+
+def _walk(element: Element):
+    yield element
+    for child in element.children:
+        yield from _walk(child)
+
+
+def nodes_model_xml(registry: dict, tree: Path | None = None) -> str:
+    """The registry as a BehaviorTree.CPP ``<TreeNodesModel>``, so Groot2 shows each node's ports when editing;
+    with ``tree``, also the models of that file's subtrees (their ports: the keys passed in)."""
     from xml.sax.saxutils import escape, quoteattr
 
     lines = ["<TreeNodesModel>"]
@@ -372,6 +402,13 @@ def nodes_model_xml(registry: dict) -> str:
         for name, param in _config_parameters(cls).items():
             lines.append(f"    <input_port name={quoteattr(name)} default={quoteattr(str(param.default))}/>")
         lines.append(f"  </{kind}>")
+    if tree is not None:
+        validator = _Validator(Path(tree), registry)
+        main = validator.check()
+        for tree_id in sorted(set(validator.trees) - {main}):
+            lines.append(f"  <SubTree ID={quoteattr(tree_id)}>")
+            lines += [f"    <{direction} name={quoteattr(name)}/>" for name, direction in _subtree_ports(validator, tree_id).items()]
+            lines.append("  </SubTree>")
     lines.append("</TreeNodesModel>")
     return "\n".join(lines)
 
@@ -459,7 +496,7 @@ def load_tree(path: Path | str | None = None, registry: dict | None = None) -> p
     main = validator.check()
     py_trees.blackboard.Blackboard.clear()
     try:
-        root = bt_xml.parse_behaviour_tree_xml(str(path), main_tree_id=main, node_registry=registry)
+        root = bt_xml.parse_behaviour_tree_xml(str(path), main_tree_id=main, node_registry=validator.registry)
     except (ValueError, TypeError, KeyError, NotImplementedError, AssertionError, bt_xml.XMLParserError) as exc:
         raise UserError(f"{path}: {exc}") from None
     check_data_flow(root, validator)

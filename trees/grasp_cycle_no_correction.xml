@@ -16,12 +16,12 @@
 -->
 <root BTCPP_format="4" main_tree_to_execute="GraspCycleNoCorrection">
   <BehaviorTree ID="GraspCycleNoCorrection">
-    <Sequence name="Cycle" memory="true">
+    <Sequence name="Cycle">
       <AwaitInstruction name="AwaitInstruction" instruction="{instruction}" failed_grasps="{failed_grasps}"
                         sighting="{sighting}" reason="{reason}"/>
-      <Fallback name="RunOrReportFailure" memory="true">
-        <Sequence name="RunAndReport" memory="true">
-          <Parallel name="CancelGuard" policy="success_on_one">
+      <Fallback name="RunOrReportFailure">
+        <Sequence name="RunAndReport">
+          <Parallel name="CancelGuard" success_count="1" failure_count="1">
             <UntilCancelled name="UntilCancelled" instruction="{instruction}"/>
             <BoundedRetry name="Attempts" attempts="3" reason="{reason}"
                           give_up_on="no_object_at_point,target_not_found,unknown_category,bad_prompt">
@@ -38,18 +38,18 @@
 
   <!-- One attempt: from a clear view to the object placed in the drop zone. -->
   <BehaviorTree ID="Attempt">
-    <Sequence name="Steps" memory="true">
+    <Sequence name="Steps">
       <OpenGripper name="OpenGripper" reason="{reason}"/>
       <GoHome name="ClearView" reason="{reason}"/>
-      <Retry name="RePerceive" num_failures="3">
+      <RetryUntilSuccessful name="RePerceive" num_attempts="3">
         <Perceive name="Perceive" frame="{frame}" maps="{maps}" reason="{reason}"/>
-      </Retry>
+      </RetryUntilSuccessful>
       <SelectTarget name="SelectTarget" instruction="{instruction}" frame="{frame}" maps="{maps}" k="5"
                     failed_grasps="{failed_grasps}" seen_before="{sighting}" seen="{sighting}"
                     mask="{mask}" candidates="{candidates}" candidate_index="{candidate_index}" reason="{reason}"/>
-      <RecoveryNode name="PlanOrNextCandidate" retries="4" reason="{reason}"
+      <RecoveryNode name="PlanOrNextCandidate" number_of_retries="4" reason="{reason}"
                     recover_on="unreachable,no_convergence,joint_limits,table_clearance,path_deviation,no_depth,fingers_blocked,bad_grasp">
-        <Sequence name="PoseAndPlan" memory="true">
+        <Sequence name="PoseAndPlan">
           <UseRawGrasp name="RawGrasp" frame="{frame}" mask="{mask}" candidates="{candidates}"
                        candidate_index="{candidate_index}" raw_grasp="{raw_grasp}" grasp="{grasp}" grasp_pose="{grasp_pose}" reason="{reason}"/>
           <Plan name="Plan" grasp_pose="{grasp_pose}" plan="{plan}" reason="{reason}"/>
@@ -58,15 +58,15 @@
       </RecoveryNode>
       <Execute name="Pick" plan="{plan}" phase="pick" reason="{reason}"/>
       <Execute name="Lift" plan="{plan}" phase="lift" reason="{reason}"/>
-      <Fallback name="VerifyOrRelease" memory="true">
+      <Fallback name="VerifyOrRelease">
         <GraspVerify name="GraspVerify" settle_s="2.0" raw_grasp="{raw_grasp}" grasp="{grasp}"
                      failed_before="{failed_grasps}" failed_after="{failed_grasps}" reason="{reason}"/>
-        <SuccessIsFailure name="ReleaseThenRetry">
-          <Sequence name="Release" memory="true">
+        <ForceFailure name="ReleaseThenRetry">
+          <Sequence name="Release">
             <OpenGripper name="Drop" reason="{reason}"/>
             <Retreat name="Retreat" distance="0.10" reason="{reason}"/>
           </Sequence>
-        </SuccessIsFailure>
+        </ForceFailure>
       </Fallback>
       <Execute name="Place" plan="{plan}" phase="place" reason="{reason}"/>
     </Sequence>
@@ -136,7 +136,7 @@
     </Action>
     <Control ID="RecoveryNode">
       <input_port name="reason" type="str">the key the leaves below write their failure's reason to</input_port>
-      <input_port name="retries" default="3"/>
+      <input_port name="number_of_retries" default="3"/>
       <input_port name="recover_on" default=""/>
     </Control>
     <Action ID="ReportResult">
@@ -178,5 +178,13 @@
       <output_port name="grasp_pose" type="GraspPose">the grasp in the robot base frame</output_port>
       <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
+    <SubTree ID="Attempt">
+      <inout_port name="failed_grasps"/>
+      <output_port name="frame"/>
+      <input_port name="instruction"/>
+      <output_port name="mask"/>
+      <inout_port name="reason"/>
+      <inout_port name="sighting"/>
+    </SubTree>
   </TreeNodesModel>
 </root>

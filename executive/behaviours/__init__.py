@@ -1,8 +1,9 @@
 """The grasp tree's leaves and control nodes, one module per stage.
 
-``REGISTRY`` maps each tree-file tag to its class; the tree loader hands
-exactly this mapping to py_trees' XML parser (plus py_trees' own Sequence /
-Fallback / Parallel and decorators, which the parser knows by tag).
+``REGISTRY`` maps each tree-file tag of the project's own nodes to its class
+(what the TreeNodesModel lists); the tree loader hands it to py_trees' XML
+parser together with ``standard.STANDARD_NODES``, BehaviorTree.CPP's control
+nodes.
 """
 from executive.behaviours.await_instruction import AwaitInstruction, UntilCancelled
 from executive.behaviours.control import BoundedRetry, RecoveryNode

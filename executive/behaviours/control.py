@@ -37,20 +37,20 @@ class RecoveryNode(PortsMixin, py_trees.composites.Composite):
 
     When the task fails (with a reason in ``recover_on``, or any reason if
     that is empty), the fix runs; if the fix succeeds the task runs again, at
-    most ``retries`` times. The node fails when the fix fails, the retries are
+    most ``number_of_retries`` times (Nav2's name). The node fails when the fix fails, the retries are
     spent, or the reason is not one the fix addresses.
     """
 
     INPUT_PORTS = _reason_input()
     OUTPUT_PORTS: dict = {}
-    CONFIG_BOUNDS = {"retries": (0, 20)}  # checked by the tree loader
+    CONFIG_BOUNDS = {"number_of_retries": (0, 20)}  # checked by the tree loader
     REASON_ATTRIBUTES = ("recover_on",)  # lists of reason codes, checked against the registries by the loader
 
-    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour] | None = None, retries: int = 3, recover_on: str = "", **kwargs: Any):
+    def __init__(self, name: str, children: list[py_trees.behaviour.Behaviour] | None = None, number_of_retries: int = 3, recover_on: str = "", **kwargs: Any):
         super().__init__(name=name, children=children, **kwargs)
         if len(self.children) != 2:
             raise ValueError(f"RecoveryNode '{name}' needs exactly two children (task, recovery), got {len(self.children)}")
-        self.retries = int(retries)
+        self.retries = int(number_of_retries)
         self.recover_on = _reason_set(recover_on)
         self.recoveries = 0
 

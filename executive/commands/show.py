@@ -13,8 +13,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("tree", type=Path, nargs="?", help="BehaviorTree.CPP v4 XML file (default: trees/grasp_cycle.xml)")
     parser.add_argument("--dot", type=Path, metavar="FILE", help="also write the tree as a Graphviz dot file")
     parser.add_argument("--nodes-model", action="store_true",
-                        help="print the project's node types as a Groot2 <TreeNodesModel> and the reason codes "
-                             "recover_on / give_up_on may name, instead of the tree")
+                        help="print the project's node types and the tree's subtrees as a BehaviorTree.CPP / Groot2 "
+                             "<TreeNodesModel> and the reason codes recover_on / give_up_on may name, instead of the tree")
 
 
 def short_names(text: str) -> str:
@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     if args.nodes_model:
         from executive.behaviours import REGISTRY
 
-        print(nodes_model_xml(REGISTRY))
+        print(nodes_model_xml(REGISTRY, args.tree or TREE_FILE))
         print(reason_codes_comment())
         return 0
     path = args.tree or TREE_FILE

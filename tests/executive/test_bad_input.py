@@ -54,7 +54,7 @@ def test_an_events_path_that_is_a_folder_is_refused_before_the_stack_is_built(tm
     ('<GraspVerify settle_s="nan"/>', "GraspVerify: input port 'settle_s' must be 0..30, got 'nan'"),
     ('<BoundedRetry attempts="1000000000" reason="{reason}"><OpenGripper/></BoundedRetry>',
      "BoundedRetry: attribute 'attempts' must be 1..20, got '1000000000'"),
-    ('<Timeout duration="inf"><OpenGripper/></Timeout>', "Timeout: attribute 'duration' must be 0..86400, got 'inf'"),
+    ('<Timeout msec="1e400"><OpenGripper/></Timeout>', "Timeout: attribute 'msec' expects int, got '1e400'"),
 ])
 def test_bad_tree_files_get_file_line_and_exit_2(tmp_path, body, says, capsys):
     path = tmp_path / "tree.xml"

@@ -61,14 +61,14 @@ def run(node) -> Status:
 def test_recovery_runs_the_fix_for_a_listed_reason_then_the_task_again():
     task = Scripted("task", [PlanningReason.UNREACHABLE, PlanningReason.UNREACHABLE, Status.SUCCESS])
     fix = Scripted("fix", [Status.SUCCESS])
-    node = wired(RecoveryNode("r", [task, fix], retries=3, recover_on="unreachable,no_convergence"))
+    node = wired(RecoveryNode("r", [task, fix], number_of_retries=3, recover_on="unreachable,no_convergence"))
     assert run(node) == Status.SUCCESS
     assert (task.runs, fix.runs) == (3, 2)
 
 
 def test_recovery_gives_up_on_an_unlisted_reason_a_failed_fix_or_spent_retries():
     unlisted = Scripted("task", [PerceptionReason.NO_DEPTH])
-    node = wired(RecoveryNode("r", [unlisted, Scripted("fix", [Status.SUCCESS])], retries=3, recover_on="unreachable"))
+    node = wired(RecoveryNode("r", [unlisted, Scripted("fix", [Status.SUCCESS])], number_of_retries=3, recover_on="unreachable"))
     assert run(node) == Status.FAILURE and unlisted.runs == 1
 
     failing_fix = Scripted("fix", [CycleReason.CANDIDATES_EXHAUSTED])
@@ -76,7 +76,7 @@ def test_recovery_gives_up_on_an_unlisted_reason_a_failed_fix_or_spent_retries()
     assert run(node) == Status.FAILURE and failing_fix.runs == 1
 
     stubborn = Scripted("task", [PlanningReason.UNREACHABLE])
-    node = wired(RecoveryNode("r", [stubborn, Scripted("fix", [Status.SUCCESS])], retries=2, recover_on="unreachable"))
+    node = wired(RecoveryNode("r", [stubborn, Scripted("fix", [Status.SUCCESS])], number_of_retries=2, recover_on="unreachable"))
     assert run(node) == Status.FAILURE and stubborn.runs == 3
 
 

@@ -119,8 +119,13 @@ ATTRIBUTE = re.compile(r'(\w+)="([^"]*)"')
 values = st.one_of(st.sampled_from(["nan", "inf", "-1", "0", "1e9", "1000000000", "{", "{}", "{frame}", "{@x}", "",
                                     "true", "maybe", "unreachable,nonsense", "3.0.1", "&amp;", "&#0;"]),
                    st.text(alphabet=st.characters(blacklist_characters='"<&', blacklist_categories=("Cs",)), max_size=10))
-tags = st.sampled_from(["Sequence", "Fallback", "Parallel", "Retry", "Timeout", "SubTree", "Perceive", "Bogus",
+tags = st.sampled_from(["Sequence", "Fallback", "Parallel", "Retry", "RetryUntilSuccessful", "Timeout", "SubTree",
+                        "ReactiveSequence", "ForceFailure", "Selector", "Perceive", "Bogus",
                         "Inverter", "RecoveryNode", "BoundedRetry", "root", "BehaviorTree"])
+
+
+NEST_AROUND = '<GoHome name="ClearView" reason="{reason}"/>'
+assert NEST_AROUND in DEFAULT_TREE, "the nesting mutation needs this element of the default tree"
 
 
 @st.composite
@@ -150,8 +155,7 @@ def mutated_trees(draw) -> bytes:
             text = text[:at] + draw(st.text(max_size=20)) + text[at:]
         else:  # deep or wide nesting
             depth = draw(st.integers(1, 2000))
-            text = text.replace('<GoHome name="ClearView"/>', "<Sequence>" * depth + '<GoHome name="ClearView"/>'
-                                + "</Sequence>" * depth, 1)
+            text = text.replace(NEST_AROUND, "<Sequence>" * depth + NEST_AROUND + "</Sequence>" * depth, 1)
     data = text.encode("utf-8", "surrogatepass")
     if draw(st.booleans()) and draw(st.booleans()):
         at = draw(st.integers(0, len(data)))

@@ -56,10 +56,25 @@ def test_default_tree_is_found_without_arguments():
         ('<SelectTarget name="S" instruction="{i}" frame="{f}" maps="{m}" k="five"/>', 5, ["'k' expects int", "'five'"]),
         ('<Perceive name="P" frame="frame" maps="{maps}"/>', 5, ["output port 'frame' must name a blackboard key"]),
         ('<SubTree ID="Atempt"/>', 5, ["missing subtree 'Atempt'", "defined: Main"]),
-        ('<Retry name="R" num_failures="x">' + GOOD_LEAF + "</Retry>", 5, ["'num_failures' expects int"]),
-        ('<Retry name="R">' + GOOD_LEAF + "</Retry>", 5, ["missing required attribute 'num_failures'"]),
+        ('<RetryUntilSuccessful name="R" num_attempts="x">' + GOOD_LEAF + "</RetryUntilSuccessful>", 5,
+         ["'num_attempts' expects int"]),
+        ('<RetryUntilSuccessful name="R">' + GOOD_LEAF + "</RetryUntilSuccessful>", 5,
+         ["missing required attribute 'num_attempts'"]),
         ('<BoundedRetry name="B" attempts="3" reason="{reason}"/>', 5, ["exactly one child"]),
-        ('<Parallel name="P" policy="success_on_most">' + GOOD_LEAF + "</Parallel>", 5, ["policy expects one of"]),
+        ('<Parallel name="P" success_count="2">' + GOOD_LEAF + GOOD_LEAF + GOOD_LEAF + "</Parallel>", 5,
+         ["success_count=2: py_trees' Parallel succeeds when one child or every child succeeded"]),
+        ('<Parallel name="P" failure_count="2">' + GOOD_LEAF + "</Parallel>", 5, ["failure_count=2"]),
+        # py_trees' own spellings point to BehaviorTree.CPP's
+        ('<Sequence name="S" memory="true">' + GOOD_LEAF + "</Sequence>", 5, ["'memory' is py_trees' dialect", "ReactiveSequence"]),
+        ('<Fallback name="F" memory="false">' + GOOD_LEAF + "</Fallback>", 5, ["ReactiveFallback re-checks from the first"]),
+        ('<Parallel name="P" policy="success_on_one">' + GOOD_LEAF + "</Parallel>", 5, ['success_count="1" failure_count="1"']),
+        ('<Retry name="R" num_failures="3">' + GOOD_LEAF + "</Retry>", 5, ["Retry is py_trees' spelling", 'RetryUntilSuccessful num_attempts="N"']),
+        ('<SuccessIsFailure name="S">' + GOOD_LEAF + "</SuccessIsFailure>", 5, ["BehaviorTree.CPP v4 writes ForceFailure"]),
+        ('<Selector name="S">' + GOOD_LEAF + "</Selector>", 5, ["BehaviorTree.CPP v4 writes Fallback"]),
+        ('<OneShot name="O">' + GOOD_LEAF + "</OneShot>", 5, ["OneShot is a py_trees decorator that BehaviorTree.CPP v4 does not have"]),
+        ('<sequence name="S">' + GOOD_LEAF + "</sequence>", 5, ["case-sensitive: did you mean Sequence?"]),
+        ('<RecoveryNode name="R" retries="2" reason="{r}">' + GOOD_LEAF + GOOD_LEAF + "</RecoveryNode>", 5,
+         ["unknown port 'retries'", "number_of_retries"]),
         ("<Perceive name='P' frame='{frame}' maps='{maps}'>", 6, ["XML syntax error", "mismatched tag"]),  # unclosed: </Sequence> on line 6
     ],
 )
@@ -152,4 +167,9 @@ def test_embedded_groot2_nodes_model_matches_the_registry(name):
 
     text = (TREES / name).read_text()
     embedded = text[text.index("<TreeNodesModel>"): text.index("</TreeNodesModel>") + len("</TreeNodesModel>")]
-    assert [line.strip() for line in embedded.splitlines()] == [line.strip() for line in nodes_model_xml(REGISTRY).splitlines()]
+    model = nodes_model_xml(REGISTRY, TREES / name)
+    assert [line.strip() for line in embedded.splitlines()] == [line.strip() for line in model.splitlines()]
+    # The Attempt subtree's model: what it reads, what it writes back out.
+    attempt = model[model.index('<SubTree ID="Attempt">'):]
+    assert '<input_port name="instruction"/>' in attempt and '<inout_port name="failed_grasps"/>' in attempt
+    assert '<output_port name="frame"/>' in attempt and '<inout_port name="reason"/>' in attempt
