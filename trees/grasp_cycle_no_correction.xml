@@ -125,6 +125,7 @@
       <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="Perceive">
+      <input_port name="frame_timeout_s" type="float" default="2.0">robot seconds to wait for a camera frame</input_port>
       <output_port name="frame" type="RGBDFrame">the RGB-D frame perceived</output_port>
       <output_port name="maps" type="GraspMaps">grasp quality / angle / width per pixel</output_port>
       <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>

@@ -4,7 +4,7 @@
 gripper and camera speak SI units; the driver's degrees and finger units are
 converted at this boundary (``units``). Its clock is the wall clock
 (``time.monotonic``): ``advance(dt)`` lets dt seconds pass, ``shutdown()``
-cancels a running trajectory and closes the connection.
+halts a running trajectory with the driver's in/stop and closes the connection.
 
 Interfaces used on the robot's ROS machine (prefix ``j2s6s200``):
 
@@ -48,7 +48,7 @@ def _advance(dt: float) -> None:
 
 
 def connect(url: str, calibration: str | Path, prefix: str = DEFAULT_PREFIX, timeout: float = DEFAULT_TIMEOUT_S,
-            camera_topics: CameraTopics = CameraTopics(), image_throttle_ms: int = 200) -> Robot:
+            camera_topics: CameraTopics = CameraTopics()) -> Robot:
     """Connect to rosbridge at ``url`` (ws://HOST:PORT) and wait (at most ``timeout`` s in all) for the driver.
 
     Raises HardwareError with one line: ``bad_calibration`` (the file), ``bad_url``,
@@ -62,7 +62,7 @@ def connect(url: str, calibration: str | Path, prefix: str = DEFAULT_PREFIX, tim
         driver = DriverNode(bridge, prefix)
         arm = KinovaArm(bridge, driver)
         gripper = KinovaGripper(bridge, driver)
-        camera = RosCamera(bridge, T_base_camera, camera_topics, throttle_ms=image_throttle_ms)
+        camera = RosCamera(bridge, T_base_camera, camera_topics)
         checks = [
             (lambda: arm.has_measurement, f"no joint angles on {driver.topic('out/joint_angles')} (kinova_robot.launch)"),
             (lambda: gripper.has_measurement, f"no finger positions on {driver.topic('out/finger_position')} (kinova_robot.launch)"),

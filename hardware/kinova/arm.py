@@ -11,11 +11,19 @@ Every trajectory is checked before anything is sent (names, shape, finite
 values, time stamps, the URDF's position limits, the jaco2.toml joint speed
 limits, start at the measured position); a refused one raises HardwareError
 and nothing moves. Afterwards ``status()`` turns the action's state into a
-MotionStatus; its ``reason`` starts with a code the tree can act on:
-``goal_rejected``, ``driver_error`` (aborted), ``timeout`` (no answer, no
-joint angles, or the motion overran), ``connection_lost``. A trajectory whose
-connection dropped is never sent again: on reconnect the adapter only cancels
-it, in case the driver is still moving it.
+MotionStatus with a reason the tree can act on: ``goal_rejected``,
+``driver_error`` (aborted short of the end), ``not_arrived`` (the driver said
+succeeded, the joints are not at the end), ``timeout`` (no answer, no joint
+angles, or the motion overran), ``connection_lost``.
+
+The adapter never cancels a trajectory goal, nor sends one while another is
+active: kinova-ros' trajectory server answers both by publishing an empty
+trajectory, whose ``points[0]`` the driver's trajectory controller reads
+(kinova-ros #191: the driver process dies). It halts the arm with the
+driver's ``in/stop`` instead (stop, every fault, a lost connection on its
+return, shutdown): stopped, the driver ignores the velocities the controller
+still streams, and the server ends the goal by its clock. The next trajectory
+waits for that goal to end, then calls ``in/start``, then is sent.
 """
 from __future__ import annotations
 
@@ -43,6 +51,7 @@ OVERRUN_FACTOR, OVERRUN_MARGIN_S = 2.0, 4.0  # kinova-ros aborts at 2 x duration
 # unchecked), and velocity streaming is known to stop short: success counts only with the measured joints
 # this close to the trajectory's last point.
 ARRIVAL_TOLERANCE = 0.05  # rad
+ARRIVAL_SETTLE_S = 0.5  # after the end, how long the joints may take to come within the tolerance
 
 
 def urdf_joint_limits(description: RobotDescription) -> JointLimits:
@@ -75,7 +84,8 @@ class KinovaArm:
         self._trajectory: JointTrajectory | None = None
         self._goal_message: dict | None = None  # built, waiting for in/start before it is sent
         self._goal: GoalHandle | None = None
-        self._orphan: GoalHandle | None = None  # active when the connection dropped: cancel it on return
+        # (goal, its latest possible end): active when the connection dropped, halted with in/stop on return
+        self._orphan: tuple[GoalHandle, float] | None = None
         self._accepted_at: float | None = None
         self._state = MotionState.IDLE
         self._reason: HardwareReason | None = None
@@ -158,6 +168,8 @@ class KinovaArm:
         times, positions, velocities = self.validated(trajectory, self._fresh_measurement())
         goal = self._goal_for(times, positions, velocities)
         with self._lock:
+            if self._running(self._goal) is not None and not self._driver.stopped:
+                self._halt(self._goal)  # a new goal would pre-empt it (the empty trajectory): halt, wait for its end
             self._trajectory = JointTrajectory(self.joint_names, times, positions, velocities)
             self._goal_message, self._goal = goal, None
             self._accepted_at = None
@@ -169,12 +181,16 @@ class KinovaArm:
         self._state, self._reason, self._detail = MotionState.FAULT, reason, detail
         self._goal_message = None
 
-    def _cancel_quietly(self, goal: GoalHandle | None) -> None:
-        if goal is not None and not goal.done:
-            try:
-                self._action.cancel(goal)
-            except HardwareError:
-                pass  # disconnected: a goal lost with the connection is cancelled on reconnect (_connection_back)
+    def _running(self, goal: GoalHandle | None) -> tuple[GoalHandle, float] | None:
+        """(goal, the latest it can end: the server ends goals by the clock) if it is not known to be done."""
+        if goal is None or goal.done:
+            return None
+        return goal, goal.sent_at + OVERRUN_FACTOR * self._trajectory.duration + OVERRUN_MARGIN_S
+
+    def _halt(self, goal: GoalHandle | None) -> None:
+        """Halt the arm with ``in/stop`` and leave ``goal`` to end on the server by its clock (never a cancel:
+        see the module's docstring); the driver's next ``in/start``, and so the next goal, waits for that end."""
+        self._driver.stop(halted=self._running(goal))
 
     def _advance(self) -> None:
         """Move the current command along (send after in/start, follow the goal's state); caller holds the lock."""
@@ -196,7 +212,7 @@ class KinovaArm:
             # goal whose joints still move a little (its controller never fills desired velocities), so neither
             # state says whether the arm is there.
             if self._measured_at > goal.ended_at:
-                self._judge_arrival(goal, duration)
+                self._judge_arrival(goal, duration, settling=now - goal.ended_at < ARRIVAL_SETTLE_S)
             elif now - goal.ended_at > STATE_MAX_AGE_S:
                 self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} after the trajectory ended")
             return
@@ -208,7 +224,7 @@ class KinovaArm:
             return
         if goal.state in (None, PENDING):
             if now - goal.sent_at > ACCEPT_TIMEOUT_S:
-                self._cancel_quietly(goal)
+                self._halt(goal)
                 self._fault(HardwareReason.TIMEOUT, f"the driver did not accept the trajectory within {ACCEPT_TIMEOUT_S:g} s "
                             f"(is joint_trajectory_action_server running?)")
             return
@@ -216,24 +232,26 @@ class KinovaArm:
             self._accepted_at = now
         self._elapsed = now - (self._accepted_at if self._accepted_at is not None else goal.sent_at)
         if now - self._measured_at > STATE_MAX_AGE_S:
-            self._cancel_quietly(goal)
+            self._halt(goal)
             self._fault(HardwareReason.TIMEOUT, f"no joint angles on {self._angles_topic} for {now - self._measured_at:.1f} s "
                                                 "during the trajectory")
             return
         error = float(np.max(np.abs(self._trajectory.sample(min(self._elapsed, duration)) - self._measured)))
         self._max_error = max(self._max_error, error)
         if self._elapsed > OVERRUN_FACTOR * duration + OVERRUN_MARGIN_S:
-            self._cancel_quietly(goal)
+            self._halt(goal)
             self._fault(HardwareReason.TIMEOUT, f"the trajectory of {duration:.1f} s has not finished after {self._elapsed:.1f} s")
 
-    def _judge_arrival(self, goal: GoalHandle, duration: float) -> None:
+    def _judge_arrival(self, goal: GoalHandle, duration: float, settling: bool) -> None:
         """SUCCEEDED when the measured joints reached the trajectory's end, whether the driver said succeeded or
-        aborted; otherwise ``not_arrived`` (it said succeeded) or ``driver_error`` (it aborted)."""
+        aborted; otherwise, once ``settling`` is over, ``not_arrived`` (it said succeeded) or ``driver_error``."""
         offset = self._trajectory.positions[-1] - self._measured
         offset = np.abs((offset + np.pi) % (2 * np.pi) - np.pi)  # continuous joints: a full turn is no offset
         j = int(np.argmax(offset))
         if offset[j] <= ARRIVAL_TOLERANCE:
             self._state, self._elapsed = MotionState.SUCCEEDED, duration
+        elif settling:
+            return
         elif goal.state == SUCCEEDED:
             self._fault(HardwareReason.NOT_ARRIVED,
                         f"the driver reported success, but {self.joint_names[j]} is {offset[j]:.3f} rad short of the "
@@ -247,39 +265,39 @@ class KinovaArm:
             return MotionStatus(self._state, self._elapsed, self._max_error, self._reason, self._detail)
 
     def stop(self) -> None:
-        """Cancel the trajectory and call the driver's ``in/stop``; never raises (nothing can be sent while disconnected)."""
+        """Halt the arm with the driver's ``in/stop``; never raises (nothing can be sent while disconnected: the
+        goal then runs on, and is halted when the connection returns)."""
         with self._lock:
             if self._state == MotionState.MOVING:
                 self._state, self._reason, self._detail = MotionState.STOPPED, HardwareReason.STOPPED, "halted by stop()"
             self._goal_message = None
-            self._cancel_quietly(self._goal)
-        self._driver.stop()
+            halted = self._running(self._goal)
+        self._driver.stop(halted=halted)
 
     # -- connection events (roslibpy's thread) ------------------------------------------------------
     def _connection_lost(self) -> None:
         with self._lock:
             self._driver.connection_lost()
             if self._state == MotionState.MOVING:
-                if self._goal is not None and not self._goal.done:
-                    self._orphan = self._goal
+                self._orphan = self._running(self._goal)
                 self._fault(HardwareReason.CONNECTION_LOST, f"rosbridge at {self._bridge.url} dropped during the trajectory "
-                            f"(it is not resent; the adapter cancels it on reconnect)")
+                            f"(it is not resent; the adapter halts the arm with in/stop on reconnect)")
 
     def _connection_back(self) -> None:
         with self._lock:
             orphan, self._orphan = self._orphan, None
-        self._cancel_quietly(orphan)
+        if orphan is not None:
+            self._driver.stop(halted=orphan)
 
     def release(self) -> None:
-        """On shutdown: cancel every goal the driver may still be running (best effort, never raises).
-
-        Whatever state the adapter thinks it is in (a fault or a stop may have raced with the driver), a goal
-        not known to be done is cancelled: once the connection closes, nothing else would stop it.
-        """
+        """On shutdown: halt the arm with ``in/stop`` if a goal of this adapter may still run (best effort, never
+        raises). Whatever state the adapter thinks it is in (a fault or a stop may have raced with the driver),
+        a goal not known to be done is halted: once the connection closes, nothing else would stop it."""
         with self._lock:
             self._goal_message = None
             if self._state == MotionState.MOVING:
                 self._state, self._reason, self._detail = MotionState.STOPPED, HardwareReason.STOPPED, "halted by stop()"
-            goals, self._orphan = (self._goal, self._orphan), None
-        for goal in goals:
-            self._cancel_quietly(goal)
+            running = self._running(self._goal) is not None or self._orphan is not None
+            self._orphan = None
+        if running:
+            self._driver.stop()

@@ -185,6 +185,18 @@ class Bridge:
         self._ros.on(topic, callback)
         self._send(op)
 
+    def unsubscribe(self, topic: str, callback: Callable[[dict], None]) -> None:
+        """End a subscription (no-op when there is none; when disconnected, it is simply not renewed)."""
+        with self._lock:
+            op = self._subscriptions.pop(topic, None)
+        if op is None:
+            return
+        self._ros.off(topic, callback)
+        try:
+            self._send({"op": "unsubscribe", "id": op["id"], "topic": topic})
+        except HardwareError:
+            pass
+
     def call_service(self, service: str, args: dict | None = None) -> PendingCall:
         """Start a service call; the returned PendingCall is finished by the response (the caller owns the timeout)."""
         pending = PendingCall(service)

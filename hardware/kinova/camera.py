@@ -4,13 +4,17 @@ Three topics of any ROS RGB-D driver: colour ``sensor_msgs/Image`` (rgb8,
 bgr8, rgba8 or bgra8), depth ``sensor_msgs/Image`` registered to the colour
 image (16UC1 millimetres or 32FC1 metres; 0 or NaN = no reading) and the
 colour ``sensor_msgs/CameraInfo`` (its K). The defaults are realsense2_camera's
-with ``align_depth:=true``. rosbridge sends image data base64 encoded; the
-images are throttled at the bridge (``throttle_ms``) because a 640x480 pair is
-about 2 MB of JSON.
+with ``align_depth:=true``.
 
-``capture()`` pairs the latest colour and depth images whose header stamps are
-within ``max_skew_s`` and that arrived less than ``max_age_s`` ago, and returns
-None otherwise. Its stamp is the local arrival time (the Robot's clock); its
+Images are captured on demand. rosbridge sends image data as base64 JSON
+(roslibpy decodes neither CBOR nor PNG), so a 640x480 colour and depth pair is
+about 2 MB: streamed continuously at 5 Hz that is 80 Mbit/s, enough on Wi-Fi
+to delay the pings into a spurious connection loss. ``capture()`` therefore
+subscribes to the two image topics only when a frame is wanted, and
+unsubscribes as soon as it holds a colour and a depth image taken within
+``max_skew_s`` of each other (by their header stamps: the two come from
+different sensors, each with its own stamp). It returns None until then; the
+caller polls. Its stamp is the local arrival time (the Robot's clock); its
 ``T_base_camera`` comes from the calibration file, not from ROS tf.
 """
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import base64
 import threading
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,30 +82,32 @@ def decode_depth(msg: dict, topic: str) -> np.ndarray:
 
 
 class RosCamera:
-    """Implements hardware.interfaces.Camera over rosbridge."""
+    """Implements hardware.interfaces.Camera over rosbridge, capturing on demand."""
+
+    HISTORY = 4  # images kept per topic while a frame is wanted, to pair by stamp
 
     def __init__(self, bridge: Bridge, T_base_camera: np.ndarray, topics: CameraTopics = CameraTopics(),
-                 throttle_ms: int = 200, max_age_s: float = 1.0, max_skew_s: float = 0.1):
+                 max_skew_s: float = 0.05, max_wait_s: float = 3.0):
         self.T_base_camera = np.asarray(T_base_camera, dtype=float).copy()
         self.topics = topics
-        self.max_age_s = max_age_s
         self.max_skew_s = max_skew_s
+        self.max_wait_s = max_wait_s
+        self._bridge = bridge
         self._lock = threading.Lock()
-        self._colour: tuple[dict, float] | None = None  # (message, arrival time)
-        self._depth: tuple[dict, float] | None = None
+        self._wanted_since: float | None = None  # when the image topics were subscribed for the frame wanted now
+        self._colour: deque = deque(maxlen=self.HISTORY)  # (message, arrival time)
+        self._depth: deque = deque(maxlen=self.HISTORY)
         self.K: np.ndarray | None = None
         self.image_size: tuple[int, int] | None = None  # (width, height) from the camera info
-        bridge.subscribe(topics.colour, "sensor_msgs/Image", self._on_colour, throttle_ms=throttle_ms)
-        bridge.subscribe(topics.depth, "sensor_msgs/Image", self._on_depth, throttle_ms=throttle_ms)
         bridge.subscribe(topics.info, "sensor_msgs/CameraInfo", self._on_info, throttle_ms=1000)
 
     def _on_colour(self, msg: dict) -> None:
         with self._lock:
-            self._colour = (msg, time.monotonic())
+            self._colour.append((msg, time.monotonic()))
 
     def _on_depth(self, msg: dict) -> None:
         with self._lock:
-            self._depth = (msg, time.monotonic())
+            self._depth.append((msg, time.monotonic()))
 
     def _on_info(self, msg: dict) -> None:
         K = msg.get("K", msg.get("k"))  # ROS 1 / ROS 2 field names
@@ -113,25 +120,58 @@ class RosCamera:
             with self._lock:
                 self.K, self.image_size = K, size
 
-    def capture(self) -> RGBDFrame | None:
-        with self._lock:
-            colour, depth, K = self._colour, self._depth, self.K
-        if colour is None or depth is None or K is None:
-            return None
-        now = time.monotonic()
-        if now - colour[1] > self.max_age_s or now - depth[1] > self.max_age_s:
-            return None
+    # The bridge's subscribe / unsubscribe take roslibpy's event-emitter lock, which its thread holds while it
+    # runs _on_colour / _on_depth: they are called without holding self._lock.
+    def _start_images(self) -> None:
+        self._stop_images()  # whatever is left of an earlier request
         try:
-            skew = abs(seconds_from_ros(colour[0]["header"]["stamp"]) - seconds_from_ros(depth[0]["header"]["stamp"]))
-        except (KeyError, TypeError, ValueError):
-            raise HardwareError(HardwareReason.BAD_IMAGE, f"{self.topics.colour} / {self.topics.depth}: image without a header stamp") from None
-        if skew > self.max_skew_s:
+            self._bridge.subscribe(self.topics.colour, "sensor_msgs/Image", self._on_colour)
+            self._bridge.subscribe(self.topics.depth, "sensor_msgs/Image", self._on_depth)
+        except HardwareError:
+            pass  # disconnected: the bridge subscribes again when it is back
+
+    def _stop_images(self) -> None:
+        self._bridge.unsubscribe(self.topics.colour, self._on_colour)
+        self._bridge.unsubscribe(self.topics.depth, self._on_depth)
+
+    def _matching_pair(self) -> tuple[dict, dict, float] | None:
+        """The newest colour image with a depth image within max_skew_s, and the later arrival; caller holds the lock."""
+        best = None
+        for colour, colour_at in self._colour:
+            for depth, depth_at in self._depth:
+                try:
+                    skew = abs(seconds_from_ros(colour["header"]["stamp"]) - seconds_from_ros(depth["header"]["stamp"]))
+                except (KeyError, TypeError, ValueError):
+                    raise HardwareError(HardwareReason.BAD_IMAGE, f"{self.topics.colour} / {self.topics.depth}: "
+                                                                  f"image without a header stamp") from None
+                if skew <= self.max_skew_s and (best is None or colour_at >= best[2]):
+                    best = (colour, depth, max(colour_at, depth_at))
+        return best
+
+    def capture(self) -> RGBDFrame | None:
+        """A frame taken after the first call that wanted it, or None while its images are on their way."""
+        now = time.monotonic()
+        with self._lock:
+            requested = self._wanted_since
+            pair = self._matching_pair() if requested is not None else None
+            stale = requested is not None and pair is None and now - requested > self.max_wait_s
+            if requested is None or pair is not None or stale:
+                self._colour.clear()
+                self._depth.clear()
+                self._wanted_since = None if pair is not None else now
+            K = self.K
+        if pair is None:
+            if requested is None or stale:  # stale: unanswered for max_wait_s (a camera restart): subscribe afresh
+                self._start_images()
             return None
-        rgb = decode_colour(colour[0], self.topics.colour)
-        metres = decode_depth(depth[0], self.topics.depth)
+        self._stop_images()
+        if K is None:
+            return None
+        colour, depth, arrived = pair
+        rgb = decode_colour(colour, self.topics.colour)
+        metres = decode_depth(depth, self.topics.depth)
         if metres.shape != rgb.shape[:2]:
             raise HardwareError(HardwareReason.BAD_IMAGE, f"depth {metres.shape[1]}x{metres.shape[0]} on {self.topics.depth} is not registered to "
                                              f"colour {rgb.shape[1]}x{rgb.shape[0]} on {self.topics.colour}: publish aligned depth "
                                              f"(realsense2_camera align_depth:=true)")
-        return RGBDFrame(rgb=rgb, depth=metres, K=K.copy(), T_base_camera=self.T_base_camera.copy(),
-                         stamp=max(colour[1], depth[1]))
+        return RGBDFrame(rgb=rgb, depth=metres, K=K.copy(), T_base_camera=self.T_base_camera.copy(), stamp=arrived)

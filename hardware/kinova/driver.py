@@ -5,6 +5,10 @@ command (joint velocities, trajectories, finger goals) until ``in/start``.
 The adapter therefore remembers that it stopped the driver and calls
 ``in/start`` before the next command; the command waits for that answer
 (polled, never blocking) so it cannot reach the driver first.
+
+``in/start`` itself waits while a trajectory halted by ``in/stop`` may still
+run on the trajectory server: its controller keeps streaming the rest of the
+trajectory's velocities, which a started driver would obey again.
 """
 from __future__ import annotations
 
@@ -25,23 +29,37 @@ class DriverNode:
         self.prefix = prefix
         self.node = f"/{prefix}_driver"
         self._lock = threading.Lock()
-        self._stopped = False
+        # Unknown at connection: an earlier session's shutdown (or a person) may have left the driver stopped,
+        # and a stopped driver ignores goals (a trajectory then "succeeds" by the clock without moving). So the
+        # first command calls in/start, which a running driver takes as a no-op.
+        self._stopped = True
         self._start: PendingCall | None = None
         self._start_sent = 0.0
         self._stop_call = None  # the last in/stop call (a PendingCall)
+        self._halted: tuple | None = None  # (goal handle, latest end) of a trajectory halted by in/stop
+
+    @property
+    def stopped(self) -> bool:
+        """This adapter stopped the driver and has not started it again."""
+        return self._stopped
 
     def topic(self, name: str) -> str:
         return f"{self.node}/{name}"
 
-    def stop(self) -> None:
-        """Call ``in/stop`` (best effort: when disconnected nothing can be sent, and nothing raises)."""
+    def stop(self, halted: tuple | None = None) -> None:
+        """Call ``in/stop`` (best effort: when disconnected nothing can be sent, and nothing raises).
+
+        ``halted``: (goal handle, latest end) of a trajectory goal the server may go on running; ``in/start``
+        waits until it is done or past that end.
+        """
         with self._lock:
             self._stopped = True
             self._start = None
+            self._halted = halted or self._halted
         try:
             self._stop_call = self.bridge.call_service(self.topic("in/stop"))
         except HardwareError:
-            pass  # the connection is down: the goal cancel / reconnect logic of the arm takes over
+            pass  # the connection is down: the arm sends in/stop again when it is back
 
     def wait_for_stop(self, timeout: float) -> bool:
         """Before the connection closes: let the last ``in/stop`` call be answered (at most ``timeout`` s), so it is
@@ -71,6 +89,11 @@ class DriverNode:
         with self._lock:
             if not self._stopped:
                 return True, None
+            if self._halted is not None:
+                goal, latest_end = self._halted
+                if not goal.done and time.monotonic() < latest_end:
+                    return False, None
+                self._halted = None
             if self._start is None:
                 self._start = self.bridge.call_service(self.topic("in/start"))  # HardwareError when disconnected
                 self._start_sent = time.monotonic()

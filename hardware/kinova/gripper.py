@@ -118,6 +118,7 @@ class KinovaGripper:
             if goal is None:
                 return
             self._goal, self._pending_goal = goal, None
+            self._commanded_at = now  # the goal's own time starts now (in/start may have waited for a halted trajectory)
         goal = self._goal
         if goal.state in (SUCCEEDED, PREEMPTED) or (goal.state == ABORTED and self._stalled_closing()):
             if self._measured_at > goal.ended_at:  # the positions read now are those the goal ended at

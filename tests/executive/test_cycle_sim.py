@@ -306,23 +306,28 @@ def test_a_retry_does_not_grasp_what_lay_under_an_object_that_is_gone(make_harne
     assert np.linalg.norm(h.sim.object_pose(box)[:3, 3] - box_start) < 0.01
 
 
-class BlinkingCamera:
-    """The real camera, but the first ``misses`` captures give no frame."""
+class LateCamera:
+    """The real camera, but it gives no frame until ``silent_s`` robot seconds after the first capture call."""
 
-    def __init__(self, camera, misses: int):
-        self.camera = camera
-        self.misses = misses
+    def __init__(self, camera, robot, silent_s: float):
+        self.camera, self.robot, self.silent_s = camera, robot, silent_s
+        self.first_call: float | None = None
 
     def capture(self):
-        if self.misses > 0:
-            self.misses -= 1
+        if self.first_call is None:
+            self.first_call = self.robot.now()
+        if self.robot.now() - self.first_call < self.silent_s:
             return None
         return self.camera.capture()
 
 
-def test_camera_without_frame_is_perceived_again(make_harness):
+@pytest.mark.parametrize("silent_s, perceive_outcomes", [
+    (0.2, ["success"]),  # a frame a few ticks late is waited for (a real camera's takes that long)
+    (4.5, ["failure", "failure", "success"]),  # none within frame_timeout_s (2 s) twice: perceived again
+])
+def test_a_late_camera_frame_is_waited_for_and_a_missing_one_perceived_again(make_harness, silent_s, perceive_outcomes):
     def wrap(stack):
-        stack.robot.camera = BlinkingCamera(stack.robot.camera, misses=2)
+        stack.robot.camera = LateCamera(stack.robot.camera, stack.robot, silent_s)
 
     h = make_harness(wrap=wrap)
     h.send(h.click_on())
@@ -330,7 +335,7 @@ def test_camera_without_frame_is_perceived_again(make_harness):
 
     assert result["success"], result
     perceive = [status for stage, status in h.stages(1) if stage == "Perceive" and status != "running"]
-    assert perceive == ["failure", "failure", "success"]
+    assert perceive == perceive_outcomes
     assert all(e["reason"] == "no_frame" for e in h.of("stage", stage="Perceive", status="failure"))
     assert result["attempts"] == 1
 

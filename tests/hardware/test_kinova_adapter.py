@@ -65,7 +65,11 @@ def robot(server, calibration):
     robot.shutdown()
     server.reject_trajectories, server.ignore_trajectories = None, False
     server.finger_stall_state = ABORTED
-    server.succeed_by_clock = server.abort_at_end = False
+    server.arm_ignores_velocities = server.abort_at_end = server.controller_silent = False
+    # What would bring a real driver down, whatever the test did: a trajectory cancelled or pre-empted (the
+    # empty trajectory, kinova-ros #191), or in/start while a halted trajectory was still being streamed.
+    assert server.driver_crashed is None and not server.resumed_streams
+    assert not server.cancels
 
 
 def test_joint_state_is_read_in_radians(server, robot):
@@ -93,7 +97,7 @@ def test_trajectory_executes_through_the_action_server(server, robot):
 
 def test_success_reported_by_the_clock_without_arriving_is_a_fault(server, robot):
     """kinova-ros succeeds a trajectory by the clock; the adapter checks the measured joints against its end."""
-    server.succeed_by_clock = True
+    server.arm_ignores_velocities = True
     robot.arm.execute(line(robot.arm, 0, 0.3, duration=1.0))
     status = finish(robot.arm)
     assert status.state == MotionState.FAULT and status.reason == "not_arrived", status
@@ -101,16 +105,23 @@ def test_success_reported_by_the_clock_without_arriving_is_a_fault(server, robot
 
 
 def test_an_abort_at_the_end_of_a_trajectory_that_arrived_is_a_success(server, robot):
-    """kinova-ros aborts at the end time when a joint still moves a little; an abort mid-way stays an error."""
+    """Older kinova-ros releases abort at the end time when a joint still moves a little."""
     server.abort_at_end = True
     robot.arm.execute(line(robot.arm, 0, 0.2, duration=1.0))
     assert finish(robot.arm).state == MotionState.SUCCEEDED
-    server.abort_at_end = False
-    server.reject_trajectories = None
+
+
+def test_a_trajectory_the_arm_stopped_short_of_is_not_arrived_and_a_watchdog_abort_a_driver_error(server, robot):
     robot.arm.execute(line(robot.arm, 0, -0.2, duration=3.0))
     wait_for(lambda: robot.arm.status().elapsed > 0.3, 3.0, "the trajectory was accepted")
-    server.on_sim(server.cell.arm.stop)  # the driver stops the arm mid-way: the server aborts the goal
+    server.on_sim(server.cell.arm.stop)  # the arm stops mid-way; the server still succeeds by the clock
     status = finish(robot.arm)
+    assert status.state == MotionState.FAULT and status.reason == "not_arrived", status
+    robot.arm.execute(line(robot.arm, 0, 0.4, duration=4.0))
+    wait_for(lambda: robot.arm.status().elapsed > 0.2, 3.0, "the trajectory was accepted")
+    server.on_sim(server.cell.arm.stop)
+    server.controller_silent = True  # the controller stops reporting: the server's watchdog aborts after 5 s
+    status = finish(robot.arm, timeout=15.0)
     assert status.state == MotionState.FAULT and status.reason == "driver_error", status
 
 
@@ -131,11 +142,15 @@ def test_invalid_trajectories_are_refused_before_anything_is_sent(server, robot,
     assert len(server.trajectory_goals) == goals_before
 
 
-def test_stop_halts_the_arm_and_the_next_motion_restarts_the_driver(server, robot):
+def test_stop_halts_with_in_stop_never_a_cancel_and_the_next_motion_waits_then_restarts_the_driver(server, robot):
+    """kinova-ros answers a cancel with an empty trajectory that kills the driver (#191): stop is in/stop, the
+    halted goal ends by the server's clock, and only then come in/start and the next goal (the fixture checks
+    that no cancel, no pre-emption and no in/start during the halted goal's stream happened)."""
     arm = robot.arm
     arm.execute(line(arm, 0, 0.6, duration=4.0))
     wait_for(lambda: arm.status().elapsed > 0.1, 3.0, "the motion started")
     time.sleep(0.3)
+    halted_goal = server.trajectory_goals[-1]
     arm.stop()
     assert arm.status().state == MotionState.STOPPED
     wait_for(lambda: server.api_stopped, 2.0, "in/stop reached the driver")
@@ -145,8 +160,20 @@ def test_stop_halts_the_arm_and_the_next_motion_restarts_the_driver(server, robo
     assert server.on_sim(server.cell.arm.joint_positions) == pytest.approx(held, abs=2e-3)  # it stays put
     calls = len(server.service_calls)
     arm.execute(line(arm, 0, -0.2, duration=1.0))
+    assert arm.status().state == MotionState.MOVING  # waiting for the halted goal's end, then in/start
     assert finish(arm).state == MotionState.SUCCEEDED
     assert server.service_calls[calls:].count(f"{server.driver}/in/start") == 1 and not server.api_stopped
+    assert server.trajectory_goals[-2] == halted_goal  # the next goal went only after it
+
+
+def test_a_new_trajectory_while_one_runs_halts_it_first(server, robot):
+    arm = robot.arm
+    arm.execute(line(arm, 0, 0.3, duration=3.0))
+    wait_for(lambda: arm.status().elapsed > 0.2, 3.0, "the motion started")
+    time.sleep(0.2)
+    arm.execute(smooth_trajectory(arm, arm.joint_positions(), duration=1.0))  # from where it is now
+    assert finish(arm, timeout=10.0).state == MotionState.SUCCEEDED  # no pre-emption (the fixture checks)
+    assert f"{server.driver}/in/stop" in server.service_calls
 
 
 def test_driver_rejecting_a_goal_is_a_fault_with_its_reason(server, robot):
@@ -200,7 +227,13 @@ def test_gripper_open_close_and_holds(server, robot, stall):
 
 
 def test_camera_frame_in_si_units_with_the_calibrated_pose(server, robot, calibration):
+    colour, depth = robot.camera.topics.colour, robot.camera.topics.depth
+    assert not server.subscribed(colour) and not server.subscribed(depth)  # no image traffic while none is wanted
+    assert robot.camera.capture() is None  # asks; the pair is on its way
+    wait_for(lambda: server.subscribed(colour) and server.subscribed(depth), 2.0, "the image topics were subscribed")
     frame = wait_for(robot.camera.capture, 5.0, "a camera frame")
+    # Colour and depth carry their sensors' own stamps (12 ms apart here); the pair came within max_skew_s.
+    wait_for(lambda: not server.subscribed(colour) and not server.subscribed(depth), 2.0, "the image topics were left")
     rgb, depth, _ = server.on_sim(server.cell.camera.render)
     assert frame.rgb.dtype == np.uint8 and frame.rgb.shape == rgb.shape
     assert np.mean(frame.rgb == rgb) > 0.99  # the same view (the arm may have moved a pixel's worth)
@@ -250,8 +283,10 @@ def test_connection_dropped_mid_trajectory_faults_and_is_never_resent(server, ro
             arm.execute(line(arm, 0, 0.1, duration=1.0))
         assert raised.value.reason == "connection_lost"
         assert robot.gripper.status().reason.startswith("connection_lost")
+    stops = server.service_calls.count(f"{server.driver}/in/stop")
     wait_for(lambda: server.client_count > 0 and arm.connected, 10.0, "roslibpy reconnected")
-    wait_for(lambda: goal_id in server.cancels, 3.0, "the orphaned goal was cancelled on reconnect")
+    wait_for(lambda: server.service_calls.count(f"{server.driver}/in/stop") > stops, 3.0,
+             "the goal that ran on while disconnected was halted with in/stop on reconnect")
     assert server.trajectory_goals.count(goal_id) == 1  # never resent
     time.sleep(0.3)  # fresh joint angles on the new connection
     arm.execute(line(arm, 0, -0.1, duration=1.0))
@@ -259,14 +294,26 @@ def test_connection_dropped_mid_trajectory_faults_and_is_never_resent(server, ro
     assert len(server.trajectory_goals) == goals_before + 2 and server.trajectory_goals.count(goal_id) == 1
 
 
-def test_shutdown_mid_trajectory_cancels_the_goal_on_the_driver(server, calibration):
-    """The driver's action keeps running when its client goes away: the adapter must cancel before it closes."""
+def test_shutdown_mid_trajectory_halts_the_arm_on_the_driver(server, calibration):
+    """The driver's action keeps running when its client goes away: the adapter halts it with in/stop before
+    the link closes (a cancel would kill the driver)."""
     robot = connect(server.url, calibration, timeout=5.0)
     arm = robot.arm
     try:
         arm.execute(line(arm, 0, 0.5, duration=4.0))
         wait_for(lambda: arm.status().elapsed > 0.2, 3.0, "the trajectory was accepted")
-        goal_id = server.trajectory_goals[-1]
     finally:
         robot.shutdown()
-    wait_for(lambda: goal_id in server.cancels, 3.0, "the goal was cancelled at shutdown")
+    assert server.api_stopped, "in/stop was answered before the link closed"
+    held = server.on_sim(server.cell.arm.joint_positions)
+    time.sleep(0.4)
+    assert server.on_sim(server.cell.arm.joint_positions) == pytest.approx(held, abs=2e-3)
+    assert server.driver_crashed is None and not server.cancels
+    # The driver stays stopped after the executive is gone; the next session's first command starts it.
+    wait_for(lambda: server.on_sim(lambda: server._active_trajectory is None), 10.0, "the halted goal ended by the clock")
+    robot = connect(server.url, calibration, timeout=5.0)
+    try:
+        robot.arm.execute(line(robot.arm, 0, -0.1, duration=1.0))
+        assert finish(robot.arm).state == MotionState.SUCCEEDED and not server.api_stopped
+    finally:
+        robot.shutdown()

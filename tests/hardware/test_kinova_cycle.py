@@ -58,6 +58,8 @@ def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, gr
             runner.submit(click_on(server))
             picking = lambda: [e for e in events if e["event"] == "stage" and e["stage"] == "Pick"]  # noqa: E731
             assert runner.run_until(lambda: bool(picking()), int(20 * TICK_HZ)), "the cycle never reached Pick"
+            goals = len(server.trajectory_goals)
+            assert runner.run_until(lambda: len(server.trajectory_goals) > goals, int(10 * TICK_HZ)), "no pre-grasp motion"
             runner.run_until(lambda: False, int(0.3 * TICK_HZ))  # well inside the pre-grasp motion
             server.drop_connections()
             results = lambda: [e for e in events if e["event"] == "result"]  # noqa: E731
@@ -68,8 +70,11 @@ def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, gr
             assert failed[0]["stage"] == "Pick" and failed[0]["reason"].startswith("connection_lost")
             # The executive keeps serving: once roslibpy is back, the next instruction picks the object.
             assert runner.run_until(lambda: stack.robot.arm.connected, int(10 * TICK_HZ)), "no reconnection"
-            # The driver kept running the goal while the connection was down: the adapter cancels it on return.
-            assert runner.run_until(lambda: bool(server.cancels), int(3 * TICK_HZ)), "the orphaned goal ran on"
+            # The driver kept running the goal while the connection was down: the adapter halts it on return
+            # with in/stop (a cancel would make kinova-ros publish the empty trajectory that kills the driver).
+            stops = lambda: server.service_calls.count(f"{server.driver}/in/stop")  # noqa: E731
+            before = stops()
+            assert runner.run_until(lambda: stops() > before or server.api_stopped, int(3 * TICK_HZ)), "the orphaned goal ran on"
             runner.run_until(lambda: False, int(0.3 * TICK_HZ))
             runner.submit(click_on(server))
             assert runner.run_until(lambda: len(results()) == 2, int(30 * TICK_HZ)), "the second cycle did not end"
@@ -77,5 +82,6 @@ def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, gr
             assert second["success"], second
             end = server.on_sim(lambda: server.cell.object_pose(target))[:3, 3]
             assert np.linalg.norm(end[:2] - start[:2]) > 0.15  # carried to the drop zone
+            assert server.driver_crashed is None and not server.resumed_streams and not server.cancels
         finally:
             stack.close()
