@@ -44,6 +44,7 @@ class TrialSpec:
     correction: bool
     scene_seed: int
     click_seed: int
+    world: str = "plain"  # "randomised": the same scene seen in a randomised world (hardware.sim.randomised)
 
     @property
     def trial(self) -> "TrialSpec":
@@ -68,7 +69,8 @@ class TrialResult:
     corrections: list = field(default_factory=list)  # the correction's reason per candidate corrected, all attempts
 
 
-def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(True, False)) -> list[TrialSpec]:
+def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(True, False),
+                world: str = "plain") -> list[TrialSpec]:
     """All trials of an evaluation, in a fixed order; the same scene seeds for raw and corrected (paired).
 
     A scene seed depends on the scene type, the category and the trial number only, so an evaluation of a
@@ -85,7 +87,7 @@ def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(
                                   + CATEGORIES.index(category) * 1_000 + k)
                     for correction in corrections:
                         specs.append(TrialSpec(len(specs), scene, mode, category, correction, scene_seed,
-                                               click_seed=scene_seed * 7 + MODES.index(mode)))
+                                               click_seed=scene_seed * 7 + MODES.index(mode), world=world))
     return specs
 
 
@@ -161,7 +163,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         # One unbuildable scene must not end an evaluation of thousands of trials; it counts as a failure.
         return _unjudged(spec, "scene_error", {"error": str(exc)})
     stack = build_sim_stack(
-        SimOptions(scene=scene, seed=spec.scene_seed),
+        SimOptions(scene=scene, seed=spec.scene_seed, world=spec.world),
         grasp_net=_WORKER["grasp_net"], detector=_WORKER["detector"],
     )
     try:

@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--categories", help="comma-separated subset of the ten categories (default: all)")
     parser.add_argument("--trials", type=arguments.count, default=50, help="trials per category, scene and mode (default: 50)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="evaluation seed (default: 0)")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+                        help="plain: the categories at their own colours under the configured camera; randomised: the "
+                             "same scenes with random colours, textures, light, camera pose and depth-sensor faults "
+                             "(hardware/sim/randomised.py) (default: plain)")
     parser.add_argument("--tree", type=Path, help="tree of the corrected trials (default: trees/grasp_cycle.xml)")
     parser.add_argument("--raw-tree", type=Path,
                         help="tree of the raw trials (default: trees/grasp_cycle_no_correction.xml)")
@@ -68,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         if path is not None and not path.is_file():
             raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
     corrections = (False,) if args.no_correction else (True,) if args.only_corrected else (True, False)
-    specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections)
+    specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections, args.world)
     # Every finished trial goes to the journal at once: an evaluation of hours keeps what it measured when
     # it is interrupted, and --resume runs only the rest (a trial is a pure function of its spec).
     try:
@@ -110,7 +114,8 @@ def run(args: argparse.Namespace) -> int:
     meta = {
         "command": " ".join(["executive"] + sys.argv[1:]),
         "scenes": list(args.scenes), "modes": list(args.modes), "categories": list(categories),
-        "trials": args.trials, "seed": args.seed, "workers": args.workers, "corrections": list(corrections),
+        "trials": args.trials, "seed": args.seed, "world": args.world, "workers": args.workers,
+        "corrections": list(corrections),
         "resumed_trials": len(kept),
         "wall_s": round(time.time() - started, 1), "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()} {platform.processor() or ''} {os.cpu_count()} cores".strip(),

@@ -26,7 +26,11 @@ class SimCamera:
     """Renders the workcell from the configured pose; implements hardware.interfaces.Camera."""
 
     def __init__(self, world, size: tuple[int, int] | None = None, noise: bool = True, seed: int = 0,
-                 position=None, look_at=None, up=None):
+                 position=None, look_at=None, up=None, vertical_fov_deg: float | None = None,
+                 light: dict | None = None, depth_model=None):
+        """``light``: getCameraImage light arguments (TinyRenderer's defaults when None); ``depth_model``: a
+        sensor model with ``apply(depth, rgb, f_px, rng)`` (hardware.sim.depth_sensor) used instead of the
+        configured Gaussian noise."""
         cfg = load_description().config["camera"]
         self._world = world
         self.width, self.height = (int(cfg["width"]), int(cfg["height"])) if size is None else (int(size[0]), int(size[1]))
@@ -35,12 +39,14 @@ class SimCamera:
         self.position = np.array(cfg["position"] if position is None else position, dtype=float)
         self.look_at = np.array(cfg["look_at"] if look_at is None else look_at, dtype=float)
         self.up = np.array(cfg["up"] if up is None else up, dtype=float)
-        self.vertical_fov = math.radians(float(cfg["vertical_fov_deg"]))
+        self.vertical_fov = math.radians(float(cfg["vertical_fov_deg"] if vertical_fov_deg is None else vertical_fov_deg))
         self.near, self.far = float(cfg["near"]), float(cfg["far"])
         self.noise = noise
         self.sigma_at_1m = float(cfg["depth_noise_sigma_at_1m"])
         self.hole_fraction = float(cfg["depth_hole_fraction"])
         self._rng = np.random.default_rng([seed, 7])
+        self.light = dict(light or {})
+        self.depth_model = depth_model
         self._view = pybullet.computeViewMatrix(list(self.position), list(self.look_at), list(self.up))
         self._projection = pybullet.computeProjectionMatrixFOV(math.degrees(self.vertical_fov), self.width / self.height,
                                                                 self.near, self.far)
@@ -58,7 +64,7 @@ class SimCamera:
         if self._cache_step != self._world.steps:
             _, _, rgba, zbuffer, seg = pybullet.getCameraImage(
                 self.width, self.height, self._view, self._projection, renderer=pybullet.ER_TINY_RENDERER,
-                shadow=0, physicsClientId=self._world.client)
+                shadow=0, physicsClientId=self._world.client, **self.light)
             rgb = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)[:, :, :3].copy()
             z = np.asarray(zbuffer, dtype=np.float64).reshape(self.height, self.width)
             depth = self.far * self.near / (self.far - (self.far - self.near) * z)
@@ -78,7 +84,9 @@ class SimCamera:
 
     def capture(self) -> RGBDFrame:
         rgb, depth, _ = self.render()
-        if self.noise:
+        if self.depth_model is not None:
+            depth = self.depth_model.apply(depth, rgb, float(self.K[1, 1]), self._rng)
+        elif self.noise:
             depth = self.add_noise(depth)
         return RGBDFrame(rgb=rgb, depth=depth, K=self.K.copy(), T_base_camera=self.T_base_camera.copy(),
                          stamp=self._world.now())

@@ -84,8 +84,9 @@ class SimWorkcell:
 
     def __init__(self, scene: str | Path | SceneSpec = "single", seed: int = 0, gui: bool = False,
                  realtime: bool = False, depth_noise: bool = True, camera_size: tuple[int, int] = (640, 480),
-                 camera_position=None, camera_look_at=None, camera_up=None):
-        """``camera_position`` / ``camera_look_at`` / ``camera_up`` (base frame, m) override the [camera] config pose."""
+                 camera_position=None, camera_look_at=None, camera_up=None, variation=None):
+        """``camera_position`` / ``camera_look_at`` / ``camera_up`` (base frame, m) override the [camera] config pose;
+        ``variation`` (hardware.sim.randomised.WorldVariation) dresses the scene and places the camera instead."""
         self.scene = resolve_scene(scene, seed)
         self.seed = int(seed)
         self.description = load_description()
@@ -93,8 +94,15 @@ class SimWorkcell:
         try:
             self._load_robot()
             self.objects = load_scene_objects(self.world, self.scene)
-            self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
-                                    position=camera_position, look_at=camera_look_at, up=camera_up)
+            if variation is None:
+                self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
+                                        position=camera_position, look_at=camera_look_at, up=camera_up)
+            else:
+                pose = variation.camera
+                self.camera = SimCamera(self.world, size=camera_size, seed=self.seed, position=pose.position,
+                                        look_at=pose.look_at, up=pose.up, vertical_fov_deg=pose.vertical_fov_deg,
+                                        light=variation.render_light(), depth_model=variation.depth_model)
+                variation.dress(self.client, [o.body_id for o in self.objects], self.world.table_id)
             self.world.advance(SETTLE_S)
         except BaseException:
             self.world.close()

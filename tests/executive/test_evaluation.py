@@ -189,3 +189,22 @@ def test_resume_keeps_the_trials_of_a_run_of_other_size_by_their_seeds(tmp_path)
     assert [(t["spec"]["index"], t["spec"]["category"], t["success"]) for t in data["trials"]] == \
         [(0, "lemon", True), (1, "lemon", False)]
     assert data["meta"]["resumed_trials"] == 2
+
+
+def test_a_randomised_world_trial_sees_the_same_scene_otherwise_and_is_journalled_apart():
+    from executive.evaluation import trial_result
+
+    plain = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0, corrections=(True,))
+    varied = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0, corrections=(True,), world="randomised")
+    assert [replace_world(s) for s in varied] == plain  # the same seeds: only the world differs
+    assert {s.trial for s in plain}.isdisjoint({s.trial for s in varied})  # --resume never mixes them
+    (result,) = run_trials(varied, workers=1, weights=WEIGHTS)
+    assert result.spec.world == "randomised" and result.reason != "scene_error"
+    again = trial_result(json.loads(json.dumps(asdict(result))))
+    assert again.spec == result.spec
+
+
+def replace_world(spec):
+    from dataclasses import replace
+
+    return replace(spec, world="plain")
