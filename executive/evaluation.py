@@ -76,15 +76,16 @@ def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(
     A scene seed depends on the scene type, the category and the trial number only, so an evaluation of a
     subset (``--categories tape``, ``--scenes stacked``) repeats the same trials of the full one.
     """
-    from hardware.sim import CATEGORIES
+    from hardware.sim import CATEGORIES, FAMILIES
 
+    kinds = CATEGORIES + FAMILIES  # the ten categories first: their seeds are those of earlier evaluations
     specs = []
     for scene in scenes:
         for mode in modes:
             for category in categories:
                 for k in range(trials):
                     scene_seed = (seed * 1_000_003 + SCENE_TYPES.index(scene) * 100_000
-                                  + CATEGORIES.index(category) * 1_000 + k)
+                                  + kinds.index(category) * 1_000 + k)
                     for correction in corrections:
                         specs.append(TrialSpec(len(specs), scene, mode, category, correction, scene_seed,
                                                click_seed=scene_seed * 7 + MODES.index(mode), world=world))

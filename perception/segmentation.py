@@ -22,12 +22,16 @@ whose weights cannot be had here):
    prompt, same-coloured parts at that height inside the box join as well. Objects of one
    colour that touch over a narrow neck are split at the neck.
 5. Point prompt: the object of the clicked part, less any object-sized piece that the gap rule
-   joined across table (a look-alike lying beside it, as in a cluttered scene). Box prompt: of
+   joined across table (a look-alike lying beside it, as in a cluttered scene). A click inside a
+   cup, a bowl or an open box finds its floor, which the rim encloses: when the object around it
+   encloses it, stands above it and has its colour, the prompt means the whole container. Box prompt: of
    the objects of the parts with most pixels in the box, the one whose extent matches the box best, or,
    when the prompt carries a detector's votes, of those that fit in the box the one they favour.
    Side walls, steep in the image and therefore cut from the top by the continuity test, are taken
    back when they lie under the object's footprint on the plane and not above its highest point.
-6. Small holes (sensor holes, noise) are filled, the mask is brought back to camera
+6. Small holes (sensor holes, noise) are filled, and so is a hole that stands above the table but
+   below the mask, in its colour (a cup's inside seen from its rim; a tape's inside shows the table,
+   something standing on the object is higher), the mask is brought back to camera
    resolution, where its pixels that lie on the table in the camera's own depth are dropped
    (the working resolution blurs the outline by a pixel or two), and the score rates how much
    of the mask boundary lies on real edges and how compact the mask is.
@@ -106,6 +110,11 @@ class SegmentationParams:
     ring_hole_fraction: float = 0.25  # of the smaller piece: table that two pieces close round makes them one ring
     gap: int = 2  # working px of background an object's pieces may be apart
     max_hole_area: int = 6  # working px; larger holes are real (a ring's inside, another object)
+    raised_hole_fraction: float = 0.9  # of a hole's pixels above the table: the inside of a container, filled
+    container_band: int = 2  # working px around a clicked region where the rim enclosing it is looked for
+    container_enclosed: float = 0.85  # share of the region inside the rim object's outline: the region is its floor
+    container_rise: float = 0.01  # m the rim stands above the floor at least
+    container_chroma: float = 0.1  # chromaticity distance between a container's floor and its rim (shading, texture)
     box_candidates: int = 4  # objects compared with the box: those of the parts with most pixels in it
     box_part_inside: float = 0.8  # fraction of a part's pixels inside the box (with margin) to count as in it
     box_outside: float = 0.05  # share of an object's pixels beyond the box margin that disqualifies it
@@ -163,6 +172,11 @@ class Segmenter:
         mask = self._to_camera_resolution(region, height, width)
         mask = self._trim_to_foreground(scene, frame, mask)
         kind = "point" if isinstance(prompt, PointPrompt) else "box"
+        if not mask.any():  # a speck of a few working pixels that the camera's own depth puts on the table
+            if kind == "point":
+                raise PerceptionError(PerceptionReason.NO_OBJECT_AT_POINT, f"click ({prompt.u:.0f}, {prompt.v:.0f}): "
+                                      "nothing stands above the table there; click on an object")
+            raise PerceptionError(PerceptionReason.NO_OBJECT_IN_BOX, "nothing stands above the table in the box")
         return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
 
     # ---------------------------------------------------------- preparation
@@ -274,7 +288,44 @@ class Segmenter:
                 f"click ({prompt.u:.0f}, {prompt.v:.0f}): nothing stands above the table there; click on an object",
             )
         blobs = self._object_of(scene, int(scene.parts.labels[seed]), seed)
-        return next((b for b in blobs if b.contains(seed)), blobs[0])
+        region = next((b for b in blobs if b.contains(seed)), blobs[0])
+        return self._with_container(scene, region)
+
+    def _with_container(self, scene: "_Scene", region: "_Region") -> "_Region":
+        """A click inside a cup, a bowl or an open box lands on its floor, a region the rim encloses: the
+        object is the whole container. The region is the floor when the object that most of a thin band
+        around it belongs to encloses it, stands above it and has its colour; the result is that object
+        and the region together."""
+        p = self.params
+        labels = scene.parts.labels
+        inside = np.zeros(labels.shape, bool)
+        inside[region.rows, region.cols] = region.mask
+        size = 2 * p.container_band + 1
+        band = cv2.dilate(inside.astype(np.uint8), np.ones((size, size), np.uint8)).astype(bool) & ~inside
+        band_labels = labels[band]
+        if band_labels.size == 0 or not np.any(band_labels > 0):
+            return region
+        wall = int(np.bincount(band_labels[band_labels > 0]).argmax())
+        i, j = (int(v) for v in np.argwhere(band & (labels == wall))[0])
+        blobs = self._object_of(scene, wall, (i, j))
+        rim = next((b for b in blobs if b.contains((i, j))), blobs[0])
+        rim_full = np.zeros(labels.shape, bool)
+        rim_full[rim.rows, rim.cols] = rim.mask
+        rim_full &= ~inside
+        # enclosed: the region lies in a hole of the rim object's mask (closed over a pixel's gap: thin walls)
+        closed = cv2.morphologyEx(rim_full.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+        outside = np.pad(closed == 0, 1, constant_values=True).astype(np.uint8)
+        _, pieces = cv2.connectedComponents(outside, connectivity=4)
+        hole = (pieces[1:-1, 1:-1] != pieces[0, 0]) & (closed == 0)
+        enclosed = np.mean(hole[inside]) >= p.container_enclosed
+        rises = np.median(scene.height[band & rim_full]) - np.median(scene.height[inside]) >= p.container_rise
+        alike = _chroma_distance(scene.parts, labels[inside], labels[rim_full]) <= p.container_chroma
+        if not (enclosed and rises and alike):
+            return region
+        whole = inside | rim_full
+        rows, cols = np.nonzero(whole)
+        i0, j0 = int(rows.min()), int(cols.min())
+        return _Region(whole[i0: rows.max() + 1, j0: cols.max() + 1], i0, j0)
 
     def _nearest_foreground(self, scene: "_Scene", i: int, j: int) -> tuple[int, int] | None:
         """The object pixel nearest to (i, j) within the click radius (a click just beside an object means it)."""
@@ -618,9 +669,24 @@ class Segmenter:
         if not np.any(holes):
             return region
         no_depth = ~scene.valid[region.rows, region.cols]
-        small = stats[:, cv2.CC_STAT_AREA] <= self.params.max_hole_area
-        all_missing = np.bincount(labels[no_depth], minlength=count) == stats[:, cv2.CC_STAT_AREA]
-        return _Region(region.mask | (holes & (small | all_missing)[labels]), region.i0, region.j0)
+        raised = scene.foreground[region.rows, region.cols]
+        area = stats[:, cv2.CC_STAT_AREA]
+        small = area <= self.params.max_hole_area
+        all_missing = np.bincount(labels[no_depth], minlength=count) == area
+        # A ring whose inside stands above the table but below the ring is one object (a cup seen from its rim);
+        # one whose inside shows the table has a real hole (a tape), one whose inside is higher carries another
+        # object (something standing on it).
+        fill = small | all_missing
+        height = scene.height[region.rows, region.cols]
+        parts = scene.parts.labels[region.rows, region.cols]
+        ring_height, ring_parts = np.median(height[region.mask]), parts[region.mask]
+        for k in np.flatnonzero((np.bincount(labels[raised], minlength=count) >= self.params.raised_hole_fraction * area)
+                                & ~fill):
+            hole = labels == k
+            if (k != border and k > 0 and np.median(height[hole]) <= ring_height - self.params.container_rise
+                    and _chroma_distance(scene.parts, parts[hole], ring_parts) <= self.params.container_chroma):
+                fill[k] = True
+        return _Region(region.mask | (holes & fill[labels]), region.i0, region.j0)
 
     def _score(self, scene: "_Scene", region: "_Region") -> float:
         """Half edge agreement (boundary pixels not linked to a neighbour outside the region),
@@ -753,6 +819,16 @@ class _Growth:
         self.member[b] = 1
         self.rgb_sum += self.parts.rgb_sum[b]
         self.area += int(self.parts.area[b])
+
+
+def _chroma_distance(parts: "_Parts", labels_a: np.ndarray, labels_b: np.ndarray) -> float:
+    """Chromaticity distance between two sets of pixels, given by the labels of the parts they lie on."""
+    def chroma(labels: np.ndarray) -> np.ndarray:
+        counts = np.bincount(labels[labels > 0], minlength=parts.count).astype(np.float64)
+        rgb = (counts[:, None] * parts.rgb_sum / np.maximum(parts.area, 1)[:, None]).sum(axis=0)
+        return rgb / max(rgb.sum(), 1e-9)
+
+    return float(np.abs(chroma(labels_a) - chroma(labels_b)).sum())
 
 
 class _Parts:

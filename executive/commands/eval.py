@@ -31,7 +31,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--scenes", type=_csv(SCENE_TYPES), default=SCENE_TYPES, help="comma-separated (default: all)")
     parser.add_argument("--modes", type=_csv(MODES), default=MODES, help="comma-separated (default: click,category)")
-    parser.add_argument("--categories", help="comma-separated subset of the ten categories (default: all)")
+    parser.add_argument("--objects", choices=("categories", "household"), default="categories",
+                        help="categories: the paper's ten (click and category modes); household: mugs, bowls, open "
+                             "boxes, balls, flat, tall and tool-like objects no detector knows (click mode only) "
+                             "(default: categories)")
+    parser.add_argument("--categories", help="comma-separated subset of --objects (default: all of them)")
     parser.add_argument("--trials", type=arguments.count, default=50, help="trials per category, scene and mode (default: 50)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="evaluation seed (default: 0)")
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
@@ -59,14 +63,17 @@ def run(args: argparse.Namespace) -> int:
     from executive.errors import UserError
     from executive.evaluation import (append_journal, failures, format_tables, progress_bar, read_journal,
                                       rewrite_journal, run_trials, summarise, trial_specs, write_outputs)
-    from hardware.sim import CATEGORIES
+    from hardware.sim import CATEGORIES, FAMILIES
 
-    categories = tuple(CATEGORIES)
+    known = tuple(CATEGORIES) if args.objects == "categories" else tuple(FAMILIES)
+    categories = known
     if args.categories:
         categories = tuple(c.strip() for c in args.categories.split(","))
-        unknown = [c for c in categories if c not in CATEGORIES]
+        unknown = [c for c in categories if c not in known]
         if unknown:
-            raise UserError(f"unknown categories {', '.join(unknown)}: known categories are {', '.join(CATEGORIES)}")
+            raise UserError(f"unknown categories {', '.join(unknown)}: known with --objects {args.objects} are {', '.join(known)}")
+    if args.objects == "household" and "category" in args.modes:
+        raise UserError("--objects household is click mode only (no detector knows these objects): add --modes click")
     for option in ("tree", "raw_tree", "weights", "detector_weights"):
         path = getattr(args, option)
         if path is not None and not path.is_file():
@@ -114,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     meta = {
         "command": " ".join(["executive"] + sys.argv[1:]),
         "scenes": list(args.scenes), "modes": list(args.modes), "categories": list(categories),
-        "trials": args.trials, "seed": args.seed, "world": args.world, "workers": args.workers,
+        "trials": args.trials, "seed": args.seed, "world": args.world, "objects": args.objects, "workers": args.workers,
         "corrections": list(corrections),
         "resumed_trials": len(kept),
         "wall_s": round(time.time() - started, 1), "date": time.strftime("%Y-%m-%d"),

@@ -1,4 +1,9 @@
-"""The paper's ten object categories, built procedurally from primitives, plus pybullet's random shapes.
+"""The paper's ten object categories and seven household families, built procedurally from primitives,
+plus pybullet's random shapes.
+
+The families (``FAMILIES``: mugs with handles, bowls, open boxes, balls of 3-7 cm,
+thin flat objects, tall upright objects, tools with handles) are no detector's
+classes: they are the unknown objects click mode is for.
 
 Each category is a list of convex parts (boxes, cylinders, capsules, spheres,
 ellipsoids) fused into one rigid body, so legs, tails, heads and curves make
@@ -25,6 +30,7 @@ import pybullet_data
 from hardware.errors import SceneError
 
 CATEGORIES = ("horse", "crocodile", "turtle", "dinosaur", "banana", "mango", "lemon", "tape", "bottle", "box")
+FAMILIES = ("mug", "bowl", "open_box", "ball", "flat", "tall", "tool")
 SHAPE = "shape"  # category label of objects no detector knows (random shapes, user meshes / URDFs)
 PYBULLET_DATA_PREFIX = "pybullet_data:"
 RANDOM_SHAPE_COUNT = 1000  # pybullet_data/random_urdfs/000 ... 999
@@ -141,12 +147,49 @@ def _lemon() -> list[Part]:
             Part("capsule", (0.006, 0.006), (-0.034, 0.0, 0.025), ALONG_X)]
 
 
-def _tape(segments: int) -> list[Part]:
-    mid_radius, wall, height = 0.040, 0.010, 0.026
+def _ring(mid_radius: float, wall: float, height: float, segments: int, z0: float = 0.0) -> list[Part]:
+    """A vertical tube of ``segments`` boxes standing on z = z0."""
     tangential = math.pi * mid_radius / segments * 1.05  # a little overlap closes the ring
     return [Part("box", (wall / 2.0, tangential, height / 2.0),
-                 (mid_radius * math.cos(phi), mid_radius * math.sin(phi), height / 2.0), (0.0, 0.0, phi))
+                 (mid_radius * math.cos(phi), mid_radius * math.sin(phi), z0 + height / 2.0), (0.0, 0.0, phi))
             for phi in (2.0 * math.pi * k / segments for k in range(segments))]
+
+
+def _tape(segments: int) -> list[Part]:
+    return _ring(0.040, 0.010, 0.026, segments)
+
+
+def _mug(segments: int) -> list[Part]:
+    radius, wall, height, bottom = 0.036, 0.005, 0.085, 0.006
+    return [
+        Part("cylinder", (radius, bottom), (0.0, 0.0, bottom / 2.0)),
+        *_ring(radius - wall / 2.0, wall, height - bottom, segments, z0=bottom),
+        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.068)),  # the handle: two arms and a grip
+        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.022)),
+        Part("box", (0.004, 0.005, 0.027), (radius + 0.012, 0.0, 0.045)),
+    ]
+
+
+def _bowl(segments: int) -> list[Part]:
+    radius, wall, height, bottom = 0.048, 0.005, 0.040, 0.005
+    return [Part("cylinder", (radius, bottom), (0.0, 0.0, bottom / 2.0)),
+            *_ring(radius - wall / 2.0, wall, height - bottom, segments, z0=bottom)]
+
+
+def _open_box() -> list[Part]:
+    # The floor is thicker than the segmenter's foreground height (5 mm): a thinner one is the table to a camera.
+    hx, hy, height, wall, floor = 0.045, 0.032, 0.040, 0.004, 0.008
+    walls_z = floor + (height - floor) / 2.0
+    return [Part("box", (hx, hy, floor / 2.0), (0.0, 0.0, floor / 2.0)),
+            Part("box", (wall / 2.0, hy, (height - floor) / 2.0), (hx - wall / 2.0, 0.0, walls_z)),
+            Part("box", (wall / 2.0, hy, (height - floor) / 2.0), (-hx + wall / 2.0, 0.0, walls_z)),
+            Part("box", (hx, wall / 2.0, (height - floor) / 2.0), (0.0, hy - wall / 2.0, walls_z)),
+            Part("box", (hx, wall / 2.0, (height - floor) / 2.0), (0.0, -hy + wall / 2.0, walls_z))]
+
+
+def _tool() -> list[Part]:
+    return [Part("cylinder", (0.011, 0.100), (-0.020, 0.0, 0.011), ALONG_X),  # the handle
+            Part("box", (0.012, 0.030, 0.011), (0.042, 0.0, 0.011))]  # the head, across
 
 
 def _bottle() -> list[Part]:
@@ -178,6 +221,14 @@ MODELS: dict[str, ObjectModel] = {
     "tape": ObjectModel(tuple(_tape(10)), 0.07, (0.93, 0.91, 0.83, 1.0), PRODUCE_SCALES, visual_parts=tuple(_tape(16))),
     "bottle": ObjectModel(tuple(_bottle()), 0.10, (0.15, 0.35, 0.85, 1.0), PRODUCE_SCALES),
     "box": ObjectModel(tuple(_box()), 0.10, (0.80, 0.15, 0.15, 1.0), PRODUCE_SCALES),
+    # The household families, at plausible masses (a ceramic mug is heavier still: 0.3 kg and up).
+    "mug": ObjectModel(tuple(_mug(10)), 0.20, (0.92, 0.92, 0.88, 1.0), (0.9, 1.1), visual_parts=tuple(_mug(12))),
+    "bowl": ObjectModel(tuple(_bowl(10)), 0.15, (0.85, 0.75, 0.60, 1.0), (0.85, 1.05), visual_parts=tuple(_bowl(15))),
+    "open_box": ObjectModel(tuple(_open_box()), 0.06, (0.55, 0.45, 0.30, 1.0), (0.9, 1.1)),
+    "ball": ObjectModel((Part("sphere", (0.025,), (0.0, 0.0, 0.025)),), 0.06, (0.95, 0.45, 0.10, 1.0), (0.6, 1.4)),
+    "flat": ObjectModel((Part("box", (0.045, 0.030, 0.005), (0.0, 0.0, 0.005)),), 0.05, (0.20, 0.20, 0.22, 1.0), (0.9, 1.2)),
+    "tall": ObjectModel((Part("cylinder", (0.025, 0.14), (0.0, 0.0, 0.07)),), 0.15, (0.62, 0.62, 0.62, 1.0), (0.85, 1.05)),
+    "tool": ObjectModel(tuple(_tool()), 0.08, (0.75, 0.10, 0.10, 1.0), (0.9, 1.1)),
 }
 
 
@@ -246,7 +297,7 @@ def create_category_object(client: int, category: str, position, orientation, sc
                            rgba: tuple[float, float, float, float] | None = None) -> int:
     """Build one object of ``category`` as a single rigid body at ``position`` / ``orientation`` (x, y, z, w)."""
     if category not in MODELS:
-        raise SceneError(f"unknown object category '{category}': use one of {', '.join(CATEGORIES)} or '{SHAPE}'")
+        raise SceneError(f"unknown object category '{category}': use one of {', '.join(CATEGORIES + FAMILIES)} or '{SHAPE}'")
     model = MODELS[category]
     parts = list(model.parts)
     volumes = np.array([p.volume for p in parts])

@@ -7,7 +7,7 @@ is re-drawn from the next seeded attempt, so the same (name, seed) always gives
 the same spec. Scene names: ``single`` (one object), ``cluttered`` (4-8 objects
 side by side, some touching), ``stacked`` (objects partly on top of others).
 
-A scene file (JSON) lists objects, each with a ``category`` (one of CATEGORIES)
+A scene file (JSON) lists objects, each with a ``category`` (one of CATEGORIES or FAMILIES)
 or a ``urdf`` / ``mesh`` file (category then defaults to ``shape``), a
 ``position`` [x, y] or [x, y, z] in the robot base frame (metres; without z
 the object is put down on the table), an optional ``orientation`` quaternion
@@ -37,6 +37,7 @@ from hardware.errors import SceneError
 from hardware.robot_description import load_description
 from hardware.sim.objects import (
     CATEGORIES,
+    FAMILIES,
     MODELS,
     SHAPE,
     RANDOM_SHAPE_COUNT,
@@ -318,8 +319,8 @@ def build_scene_spec(name: str, seed: int, category: str | None = None) -> Scene
     """
     if name not in SCENE_NAMES:
         raise SceneError(f"unknown scene '{name}': use one of {', '.join(SCENE_NAMES)} or a scene file (.json)")
-    if category is not None and category not in CATEGORIES:
-        raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES)}")
+    if category is not None and category not in CATEGORIES + FAMILIES:
+        raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES + FAMILIES)}")
     for attempt in range(MAX_ATTEMPTS):
         sampler = _Sampler(name, int(seed), attempt, category)
         try:
@@ -381,8 +382,9 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
     category = item.get("category", SHAPE if (urdf or mesh) else None)
     if category is None:
         raise SceneError(f"{where}: missing 'category' (one of {', '.join(CATEGORIES)}) or a 'urdf' / 'mesh' file")
-    if not isinstance(category, str) or category not in CATEGORIES + (SHAPE,):
-        raise SceneError(f"{where}: unknown category {_short(category)}: use one of {', '.join(CATEGORIES)} or '{SHAPE}' with a urdf/mesh")
+    if not isinstance(category, str) or category not in CATEGORIES + FAMILIES + (SHAPE,):
+        raise SceneError(f"{where}: unknown category {_short(category, 20)}: use one of {', '.join(CATEGORIES + FAMILIES)} "
+                         f"or '{SHAPE}' with a urdf/mesh")
     if category == SHAPE and not (urdf or mesh):
         raise SceneError(f"{where}: category '{SHAPE}' needs a 'urdf' or 'mesh' file")
     for key, ref in (("urdf", urdf), ("mesh", mesh)):

@@ -208,3 +208,14 @@ def replace_world(spec):
     from dataclasses import replace
 
     return replace(spec, world="plain")
+
+
+def test_household_objects_are_click_mode_trials_on_seeds_of_their_own(capsys):
+    from executive.cli import main
+    from hardware.sim import CATEGORIES, FAMILIES
+
+    ten = trial_specs(("single",), ("click",), CATEGORIES, trials=1, seed=0, corrections=(True,))
+    household = trial_specs(("single",), ("click",), FAMILIES, trials=1, seed=0, corrections=(True,))
+    assert len({s.scene_seed for s in ten} | {s.scene_seed for s in household}) == len(CATEGORIES) + len(FAMILIES)
+    assert main(["eval", "--objects", "household", "--trials", "1"]) == 2  # category mode would need a detector class
+    assert "click mode only" in capsys.readouterr().err
