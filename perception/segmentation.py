@@ -306,7 +306,12 @@ class Segmenter:
         if band_labels.size == 0 or not np.any(band_labels > 0):
             return region
         wall = int(np.bincount(band_labels[band_labels > 0]).argmax())
-        i, j = (int(v) for v in np.argwhere(band & (labels == wall))[0])
+        on_wall = band & (labels == wall)
+        # cheap tests first (most clicks are not inside anything): the wall's band pixels above the region, alike
+        if (np.median(scene.height[on_wall]) - np.median(scene.height[inside]) < p.container_rise
+                or _chroma_distance(scene.parts, labels[inside], labels[on_wall]) > p.container_chroma):
+            return region
+        i, j = (int(v) for v in np.argwhere(on_wall)[0])
         blobs = self._object_of(scene, wall, (i, j))
         rim = next((b for b in blobs if b.contains((i, j))), blobs[0])
         rim_full = np.zeros(labels.shape, bool)
