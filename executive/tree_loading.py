@@ -7,10 +7,13 @@ an unconvertible decorator argument only logs a warning). ``load_tree`` first
 walks the file itself, keeping line numbers, and raises ``UserError`` with
 ``FILE:LINE: what is wrong`` for: XML syntax, unknown node type, unknown port
 or attribute, missing required port, a value of the wrong type, a missing
-subtree, a wrong number of children. Only a file that passes is handed to the
-parser; the built tree is then checked for data flow (every required input
-reads a key some output writes), so nothing moves before the whole tree is
-known to be well formed.
+subtree, a wrong number of children, an unknown reason code, and py_trees' own
+spellings of control nodes (with the BehaviorTree.CPP name to write: the
+vocabulary is executive.behaviours.standard's). Only a file that passes is
+handed to the parser; the built tree is then checked for data flow (every
+required input reads a key some output writes, and every leaf's failure
+reason reaches the recovery node above it), so nothing moves before the whole
+tree is known to be well formed.
 """
 from __future__ import annotations
 
