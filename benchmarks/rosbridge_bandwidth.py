@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -23,15 +24,9 @@ sys.path.insert(0, str(REPO))
 
 import torch  # noqa: E402
 
-from executive.runner import Runner  # noqa: E402
-from executive.stack import KinovaOptions, build_kinova_stack  # noqa: E402
-from executive.tree_loading import load_tree  # noqa: E402
-from hardware.kinova import write_calibration  # noqa: E402
 from perception.grasp_net import GraspNetwork  # noqa: E402
 from tests.hardware import rosbridge_sim_server  # noqa: E402
-from tests.hardware.test_kinova_cycle import REFERENCE_WEIGHTS, click_on  # noqa: E402
-
-TICK_HZ = 30.0
+from tests.hardware.test_kinova_cycle import REFERENCE_WEIGHTS, TICK_HZ, click_on, kinova_runner  # noqa: E402
 
 
 def count_frames(counts: dict) -> None:
@@ -58,12 +53,7 @@ def main() -> int:
     count_frames(counts)
     with rosbridge_sim_server.RosbridgeSimServer("single", seed=args.seed, speed=1.0, camera_size=(640, 480),
                                                  camera_hz=args.camera_hz) as server:
-        calibration = write_calibration(Path("/tmp") / "rosbridge_bandwidth_hand_eye.toml", server.cell.camera.T_base_camera)
-        stack = build_kinova_stack(KinovaOptions(rosbridge=server.url, calibration=calibration), grasp_net=net,
-                                   detector=False)
-        events: list[dict] = []
-        stack.events.listeners.append(events.append)
-        runner = Runner(load_tree(REPO / "trees" / "grasp_cycle.xml"), stack, tick_hz=TICK_HZ, reproducible=False)
+        runner, stack, events = kinova_runner(server, net, Path(tempfile.gettempdir()) / "rosbridge_bandwidth_hand_eye.toml")
         try:
             runner.setup()
             runner.run_until(lambda: False, int(1.0 * TICK_HZ))  # connected and idle

@@ -31,7 +31,7 @@ from py_trees.parsers import behaviour_tree_xml as bt_xml
 from py_trees.ports import CONST_PREFIX, PortsMixin
 from py_trees.ports_utils import collect_type_hints, convert_str_to_type
 
-from executive.behaviours.base import REASON_PORT
+from executive.behaviours.base import REASON_PORT, stage_label
 from executive.behaviours.ports import NumberPort
 from executive.behaviours.standard import OLD_ATTRIBUTES, OLD_SPELLINGS, STANDARD_NODES
 from executive.errors import REGISTRIES, UserError, tree_reasons
@@ -434,16 +434,17 @@ def validate_tree_file(path: Path, registry: dict) -> str:
 def _element_lines(validator: _Validator) -> dict[str, list[Element]]:
     """Elements by their ``name`` attribute, to point at the line of a node of the built tree."""
     named: dict[str, list[Element]] = {}
-
-    def walk(element: Element) -> None:
-        if "name" in element.attrib:
-            named.setdefault(element.attrib["name"], []).append(element)
-        for child in element.children:
-            walk(child)
-
     for tree in validator.trees.values():
-        walk(tree)
+        for element in _walk(tree):
+            if "name" in element.attrib:
+                named.setdefault(element.attrib["name"], []).append(element)
     return named
+
+
+def _element_of(named: dict[str, list[Element]], node: py_trees.behaviour.Behaviour) -> Element | None:
+    """The file element of a built node, when its name is unique in the file (else the error has no line)."""
+    elements = named.get(stage_label(node.name), [])
+    return elements[0] if len(elements) == 1 else None
 
 
 def check_data_flow(root: py_trees.behaviour.Behaviour, validator: _Validator) -> None:
@@ -458,12 +459,9 @@ def check_data_flow(root: py_trees.behaviour.Behaviour, validator: _Validator) -
             key = node._get_blackboard_key(port)
             if CONST_PREFIX in key or key.endswith(CONSTANT_KEY_SUFFIX) or key in written:
                 continue  # a value written in the file (py_trees stores it under the node's own constant key)
-            label = node.name.rsplit(".", 1)[-1]
-            elements = named.get(label, [])
-            element = elements[0] if len(elements) == 1 else None
             raise _error(
-                element, validator.path,
-                f"{node.behaviour_class_name} '{label}': input port '{port}' reads {key}, which no node writes "
+                _element_of(named, node), validator.path,
+                f"{node.behaviour_class_name} '{stage_label(node.name)}': input port '{port}' reads {key}, which no node writes "
                 "(wire it to an output's key)",
             )
 
@@ -480,12 +478,10 @@ def check_reason_wiring(root: py_trees.behaviour.Behaviour, validator: _Validato
             if leaf is chooser or not isinstance(leaf, PortsMixin) or REASON_PORT not in leaf.output_ports():
                 continue
             if leaf._get_blackboard_key(REASON_PORT) != key:
-                label = leaf.name.rsplit(".", 1)[-1]
-                elements = named.get(label, [])
                 raise _error(
-                    elements[0] if len(elements) == 1 else None, validator.path,
-                    f"{leaf.behaviour_class_name} '{label}': its failures' reason is not seen by "
-                    f"{chooser.behaviour_class_name} '{chooser.name.rsplit('.', 1)[-1]}' above it: "
+                    _element_of(named, leaf), validator.path,
+                    f"{leaf.behaviour_class_name} '{stage_label(leaf.name)}': its failures' reason is not seen by "
+                    f"{chooser.behaviour_class_name} '{stage_label(chooser.name)}' above it: "
                     f"wire both to one key, like reason=\"{{reason}}\" (through any SubTree between them)",
                 )
 

@@ -41,16 +41,21 @@ def click_on(server, index: int = 0) -> str:
     return f"click {u} {v}"
 
 
-def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, grasp_net):
+def kinova_runner(server, grasp_net, calibration_path: Path):
+    """The default tree on a Kinova stack talking to ``server`` (click mode: no detector), and its event list."""
     from executive.stack import KinovaOptions, build_kinova_stack
 
+    calibration = write_calibration(calibration_path, server.cell.camera.T_base_camera)
+    stack = build_kinova_stack(KinovaOptions(rosbridge=server.url, calibration=calibration), grasp_net=grasp_net,
+                               detector=False)
+    events: list[dict] = []
+    stack.events.listeners.append(events.append)
+    return Runner(load_tree(REPO / "trees" / "grasp_cycle.xml"), stack, tick_hz=TICK_HZ, reproducible=False), stack, events
+
+
+def test_cycle_fails_on_a_dropped_connection_and_the_next_one_picks(tmp_path, grasp_net):
     with RosbridgeSimServer("single", seed=2, speed=SPEED, camera_size=CAMERA_SIZE) as server:
-        calibration = write_calibration(tmp_path / "hand_eye.toml", server.cell.camera.T_base_camera)
-        stack = build_kinova_stack(KinovaOptions(rosbridge=server.url, calibration=calibration), grasp_net=grasp_net,
-                                   detector=False)
-        events: list[dict] = []
-        stack.events.listeners.append(events.append)
-        runner = Runner(load_tree(REPO / "trees" / "grasp_cycle.xml"), stack, tick_hz=TICK_HZ, reproducible=False)
+        runner, stack, events = kinova_runner(server, grasp_net, tmp_path / "hand_eye.toml")
         try:
             runner.setup()
             target = server.cell.objects[0]
