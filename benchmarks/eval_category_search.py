@@ -8,9 +8,12 @@ overlaps one of its objects (box IoU >= 0.5), *searched* when only the search be
 of its objects, *missed* when nothing is returned. A category not in the scene counts a *false alarm*
 when anything is returned for it, split by whether the detection or only the search returned it.
 
-The default seeds (5000...) are held out from the detector's training (0...1001, 300000...300999) and the tests.
+The default seeds (5000...) are held out from the detector's training (0...1001, 300000...300999,
+700000...700899, 800000...800299) and the tests. ``--world randomised`` shows every scene in the
+randomised world of its seed (random colours and textures, table, light, camera pose); ``--weights``
+measures other detector weights than the shipped ones.
 
-    /work/venv/bin/python benchmarks/eval_category_search.py [--seeds 5000-5099] [--json out.json]
+    .venv/bin/python benchmarks/eval_category_search.py [--seeds 5000-5099] [--world randomised] [--json out.json]
 """
 from __future__ import annotations
 
@@ -29,9 +32,10 @@ SCENES = ("single", "cluttered", "stacked")
 MIN_VISIBLE_PIXELS = 150
 
 
-def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) -> dict:
+def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None, world: str = "plain") -> dict:
     """Per scene type: counts of detected / searched / wrong / missed present categories and of false alarms."""
     from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim.randomised import WorldVariation
 
     detector = detector or Detector.load()
     results = {}
@@ -40,7 +44,8 @@ def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) 
                                 "false_alarm_searched", "scenes"), 0)
         for seed in seeds:
             try:
-                with SimWorkcell(scene=scene, seed=seed, depth_noise=False) as cell:
+                variation = WorldVariation.draw(seed) if world == "randomised" else None
+                with SimWorkcell(scene=scene, seed=seed, depth_noise=False, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     boxes = {}
                     for obj in cell.objects:
@@ -77,10 +82,13 @@ def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None) 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", default="5000-5099", help="inclusive range, e.g. 5000-5099")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain")
+    parser.add_argument("--scenes", nargs="+", choices=SCENES, default=SCENES)
+    parser.add_argument("--weights", help="detector weights (default: the shipped ones)")
     parser.add_argument("--json", help="also write the counts to this file")
     args = parser.parse_args(argv)
-    detector = Detector.load()
-    results = evaluate(parse_seeds(args.seeds), detector=detector)
+    detector = Detector.load(args.weights)
+    results = evaluate(parse_seeds(args.seeds), scenes=tuple(args.scenes), detector=detector, world=args.world)
     print(f"detection threshold {detector.conf_threshold}, search threshold {detector.search_threshold}")
     print(f"{'scene':<10} {'present':>7} {'detected':>9} {'searched':>9} {'wrong':>6} {'missed':>7} "
           f"{'absent':>7} {'false alarms (detected + searched)':>36}")

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --generate: scene types, taken in turn (default cluttered stacked)")
     parser.add_argument("--per-category", action="store_true",
                         help="with --generate: image i holds category i mod 10 (in a stacked scene, on a support), as the evaluation's scenes do")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+                        help="with --generate: plain, or every image in its own randomised world (colours, textures, "
+                             "table, light, camera pose: hardware/sim/randomised.py) (default plain)")
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the rendered data set and of training (default 0)")
@@ -63,7 +66,8 @@ def run(args: argparse.Namespace) -> int:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
         if len(args.data) != 1:
             raise UserError("--generate renders into one --data folder; give one")
-        config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category)
+        config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category,
+                              world=args.world)
         render_dataset(args.data[0], config, command=_command_line())
     if args.out is None:
         return 0

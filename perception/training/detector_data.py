@@ -14,7 +14,10 @@ is a seeded permutation. With ``per_category``, image i's scene holds an
 object of category ``CATEGORIES[i % 10]`` as the evaluation's scenes do (in a
 stacked scene it is the first object laid on a support): a set that shows
 every category on top of another as often as the others, where the mixed
-scenes show the rarest (horse) on a support least. Output folder (outside git):
+scenes show the rarest (horse) on a support least. With ``world="randomised"``
+every image is seen in its own ``WorldVariation`` (drawn from its scene seed):
+random colours and textures, table, light and camera pose, so that the
+detector has to learn the categories' shapes. Output folder (outside git):
 
     dataset.json        format, classes, image size, generator parameters,
                         per image {file, scene, seed, boxes [[u0, v0, u1, v1]], labels}, splits
@@ -46,6 +49,7 @@ class RenderConfig:
     min_pixels: int = 150  # visible pixels at camera resolution for an object to be labelled
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
     per_category: bool = False  # image i holds category CATEGORIES[i % 10]
+    world: str = "plain"  # "randomised": each image in the WorldVariation of its scene seed (hardware.sim.randomised)
 
 
 def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) -> tuple[list[list[float]], list[int]]:
@@ -62,16 +66,19 @@ def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) 
     return boxes, labels
 
 
-def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None):
+def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None,
+                  world: str = "plain"):
     """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
     from hardware.errors import SceneError
     from hardware.sim import build_scene_spec
+    from hardware.sim.randomised import WorldVariation
 
     for attempt in range(RESEED_ATTEMPTS):
         scene_seed = seed + attempt * RESEED_STRIDE
         try:
             spec = scene if category is None else build_scene_spec(scene, scene_seed, category=category)
-            with workcell_class(scene=spec, seed=scene_seed, depth_noise=False) as cell:
+            variation = WorldVariation.draw(scene_seed) if world == "randomised" else None
+            with workcell_class(scene=spec, seed=scene_seed, depth_noise=False, variation=variation) as cell:
                 frame = cell.robot.camera.capture()
                 boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)
             return frame, boxes, labels, scene_seed
@@ -114,7 +121,8 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
                 continue
             scene = config.scenes[i % len(config.scenes)]
             category = CATEGORIES[i % len(CATEGORIES)] if config.per_category else None
-            frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels, category)
+            frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels, category,
+                                                            config.world)
             h, w = frame.rgb.shape[:2]
             sx, sy = config.image_size[0] / w, config.image_size[1] / h
             image = cv2.resize(frame.rgb, config.image_size, interpolation=cv2.INTER_AREA)

@@ -50,6 +50,8 @@ from perception.training.detector_data import DATA_FORMAT
 from perception.errors import PerceptionError, PerceptionReason
 
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
+HUE_TURN_P = 0.5  # share of training images whose hue is turned anywhere on the wheel
+GREY_P = 0.1  # share shown without colour
 
 
 # ---------------------------------------------------------------- data
@@ -149,15 +151,28 @@ def augment(image: np.ndarray, boxes: np.ndarray, labels: np.ndarray, rng: np.ra
     kept_area = np.prod(np.clip(clipped[:, 2:] - clipped[:, :2], 0, None), axis=1)
     keep = (kept_area > 0.4 * np.maximum(area, 1e-6)) & np.all(clipped[:, 2:] - clipped[:, :2] > 2, axis=1)
 
+    return recolour(image, rng), clipped[keep].astype(np.float32), labels[keep]
+
+
+def recolour(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """YOLO's HSV jitter, and on half the images a hue turned anywhere on the wheel or (rarely) no colour at all.
+
+    A category must not be told by its colour: a real banana is green or spotted, a box any colour
+    (texture-biased CNNs, Geirhos et al. 2019). Turning the hue of the whole image keeps every shape and
+    shading and leaves the grey table grey.
+    """
     gains = rng.uniform(-1, 1, 3) * (0.015, 0.5, 0.3) + 1  # hue, saturation, value (YOLO's defaults)
+    hue_turn = rng.uniform(0, 180) if rng.random() < HUE_TURN_P else 0.0
     hue, sat, val = cv2.split(cv2.cvtColor(image, cv2.COLOR_RGB2HSV))
     x = np.arange(256, dtype=np.float32)
-    lut_hue = ((x * gains[0]) % 180).astype(np.uint8)
+    lut_hue = ((x * gains[0] + hue_turn) % 180).astype(np.uint8)
     lut_sat = np.clip(x * gains[1], 0, 255).astype(np.uint8)
     lut_val = np.clip(x * gains[2], 0, 255).astype(np.uint8)
     hsv = cv2.merge((cv2.LUT(hue, lut_hue), cv2.LUT(sat, lut_sat), cv2.LUT(val, lut_val)))
     image = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
-    return image, clipped[keep].astype(np.float32), labels[keep]
+    if rng.random() < GREY_P:
+        image = np.repeat(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)[:, :, None], 3, axis=2)
+    return image
 
 
 def collate(samples):

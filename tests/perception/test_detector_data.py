@@ -1,6 +1,8 @@
 """Rendering the detector's data set from the simulation."""
 import json
 
+import numpy as np
+
 from perception.detector import CATEGORIES
 from perception.training.detector_data import RenderConfig, render_dataset
 
@@ -15,3 +17,19 @@ def test_per_category_images_hold_their_category_on_a_support(tmp_path):
     saved = json.loads((tmp_path / "dataset.json").read_text())
     assert saved["generator"]["per_category"] is True and saved["command"].startswith("executive train-detector")
     assert sorted(sum(saved["splits"].values(), [])) == [0, 1]
+
+
+def test_a_randomised_world_set_shows_other_colours_from_another_camera(tmp_path):
+    import cv2
+
+    plain = render_dataset(tmp_path / "plain", RenderConfig(n_images=2, seed=7, scenes=("single",)), log=lambda s: None)
+    randomised = render_dataset(tmp_path / "rw", RenderConfig(n_images=2, seed=7, scenes=("single",), world="randomised"),
+                                log=lambda s: None)
+    assert [e["seed"] for e in plain["images"]] == [e["seed"] for e in randomised["images"]]  # the same scenes
+    assert randomised["generator"]["world"] == "randomised"
+    for a, b in zip(plain["images"], randomised["images"]):
+        assert a["labels"] == b["labels"]  # the same objects are labelled ...
+        assert a["boxes"] != b["boxes"]  # ... where another camera sees them
+        image_a = cv2.imread(str(tmp_path / "plain" / a["file"]))
+        image_b = cv2.imread(str(tmp_path / "rw" / b["file"]))
+        assert np.abs(image_a.astype(int) - image_b.astype(int)).mean() > 10

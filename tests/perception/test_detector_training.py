@@ -10,6 +10,7 @@ from perception.training.detector_training import (
     TrainConfig,
     average_precision,
     augment,
+    recolour,
     combine_datasets,
     load_dataset,
     match_detections,
@@ -73,6 +74,27 @@ def test_augment_keeps_boxes_on_their_objects():
             u0, v0, u1, v1 = boxes[0].round().astype(int)
             assert out[v0 + 2 : v1 - 2, u0 + 2 : u1 - 2].min() > 150  # value jitter is at most -30 %
             assert labels.tolist() == [4]
+
+
+def test_recolouring_turns_hues_anywhere_and_keeps_grey_grey():
+    import cv2
+
+    img = np.zeros((32, 48, 3), np.uint8)
+    img[:, :24] = (230, 200, 20)  # a saturated yellow (banana)
+    img[:, 24:] = (128, 128, 128)  # the table
+    rng = np.random.default_rng(0)
+    hues, grey_images = [], 0
+    for _ in range(400):
+        out = recolour(img, rng)
+        assert np.abs(out[:, 24:].astype(int) - out[:, 24:].mean(axis=2, keepdims=True)).max() <= 2  # grey stays grey
+        if np.ptp(out[:, :24].astype(int), axis=2).max() <= 2:
+            grey_images += 1
+            continue
+        hues.append(int(cv2.cvtColor(out[:1, :1], cv2.COLOR_RGB2HSV)[0, 0, 0]))
+    kept = np.mean([abs(h - 26) <= 4 for h in hues])  # yellow is hue 26 of OpenCV's 180
+    assert 0.4 < kept < 0.65  # half the images keep their hue (YOLO's small jitter), half are turned
+    assert np.histogram(hues, bins=6, range=(0, 180))[0].min() >= 15  # turned ones cover the whole wheel
+    assert 15 <= grey_images <= 70  # about 10 % without colour
 
 
 def test_short_training_improves_and_resumes(tmp_path):
