@@ -76,9 +76,9 @@ def trial_specs(scenes, modes, categories, trials: int, seed: int, corrections=(
     A scene seed depends on the scene type, the category and the trial number only, so an evaluation of a
     subset (``--categories tape``, ``--scenes stacked``) repeats the same trials of the full one.
     """
-    from hardware.sim import CATEGORIES, FAMILIES
+    from hardware.sim import CATEGORIES, FAMILIES, SHAPE
 
-    kinds = CATEGORIES + FAMILIES  # the ten categories first: their seeds are those of earlier evaluations
+    kinds = CATEGORIES + FAMILIES + (SHAPE,)  # in the order they came: each kind keeps the seeds it had
     specs = []
     for scene in scenes:
         for mode in modes:

@@ -14,6 +14,7 @@ from executive import arguments
 
 NAME = "eval"
 HELP = "evaluate grasp success in simulation per category, scene type and mode, raw vs corrected"
+OBJECT_SETS = ("categories", "household", "shapes")
 
 
 def _csv(choices):
@@ -31,9 +32,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     parser.add_argument("--scenes", type=_csv(SCENE_TYPES), default=SCENE_TYPES, help="comma-separated (default: all)")
     parser.add_argument("--modes", type=_csv(MODES), default=MODES, help="comma-separated (default: click,category)")
-    parser.add_argument("--objects", choices=("categories", "household"), default="categories",
+    parser.add_argument("--objects", choices=OBJECT_SETS, default="categories",
                         help="categories: the paper's ten (click and category modes); household: mugs, bowls, open "
-                             "boxes, balls, flat, tall and tool-like objects no detector knows (click mode only) "
+                             "boxes, balls, flat, tall and tool-like objects no detector knows; shapes: pybullet's "
+                             "random_urdfs shapes the grasp network never trained on (click mode only for both) "
                              "(default: categories)")
     parser.add_argument("--categories", help="comma-separated subset of --objects (default: all of them)")
     parser.add_argument("--trials", type=arguments.count, default=50, help="trials per category, scene and mode (default: 50)")
@@ -63,17 +65,17 @@ def run(args: argparse.Namespace) -> int:
     from executive.errors import UserError
     from executive.evaluation import (append_journal, failures, format_tables, progress_bar, read_journal,
                                       rewrite_journal, run_trials, summarise, trial_specs, write_outputs)
-    from hardware.sim import CATEGORIES, FAMILIES
+    from hardware.sim import CATEGORIES, FAMILIES, SHAPE
 
-    known = tuple(CATEGORIES) if args.objects == "categories" else tuple(FAMILIES)
+    known = {"categories": CATEGORIES, "household": FAMILIES, "shapes": (SHAPE,)}[args.objects]
     categories = known
     if args.categories:
         categories = tuple(c.strip() for c in args.categories.split(","))
         unknown = [c for c in categories if c not in known]
         if unknown:
             raise UserError(f"unknown categories {', '.join(unknown)}: known with --objects {args.objects} are {', '.join(known)}")
-    if args.objects == "household" and "category" in args.modes:
-        raise UserError("--objects household is click mode only (no detector knows these objects): add --modes click")
+    if args.objects != "categories" and "category" in args.modes:
+        raise UserError(f"--objects {args.objects} is click mode only (no detector knows these objects): add --modes click")
     for option in ("tree", "raw_tree", "weights", "detector_weights"):
         path = getattr(args, option)
         if path is not None and not path.is_file():

@@ -53,6 +53,7 @@ SCENE_NAMES = ("single", "cluttered", "stacked")
 # The scene `executive run` uses when none is given: five objects of the paper's categories, apart.
 DEFAULT_SCENE_FILE = Path(__file__).with_name("default_scene.json")
 SHAPE_PROBABILITY = 0.15  # share of random pybullet shapes among sampled objects
+HELD_OUT_SHAPE_EVERY = 5  # random shapes 0, 5, 10, ...: held out of the grasp network's training data
 SHAPE_EXTENT_RANGE = (0.05, 0.08)  # m, largest side of a sampled random shape
 STACK_BASES = ("box", "tape", "turtle", "crocodile", "mango", "bottle")
 # Arrangements tried per seed before giving up; each attempt has its own seeded draw, so a larger limit
@@ -150,6 +151,13 @@ class _Sampler:
 
     def random_spec(self, categories=CATEGORIES) -> ObjectSpec:
         yaw = float(self.rng.uniform(-math.pi, math.pi))
+        if categories is CATEGORIES and self.required_category == SHAPE:
+            self.required_category = None
+            self.target = len(self.specs)
+            # Only the grasp network's held-out shapes (perception.training.grasp_data: every fifth) are targets.
+            index = HELD_OUT_SHAPE_EVERY * int(self.rng.integers(RANDOM_SHAPE_COUNT // HELD_OUT_SHAPE_EVERY))
+            target_extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
+            return ObjectSpec(SHAPE, (0.0, 0.0, None), _yaw_quaternion(yaw), target_extent, urdf=random_shape_reference(index))
         if categories is CATEGORIES and self.required_category is not None:
             categories, self.required_category = (self.required_category,), None
             self.target = len(self.specs)  # add() appends the spec drawn here
@@ -315,12 +323,13 @@ def _draw(name: str, sampler: _Sampler) -> bool:
 def build_scene_spec(name: str, seed: int, category: str | None = None) -> SceneSpec:
     """The scene ``name`` (single / cluttered / stacked) for ``seed``, with settled object poses.
 
-    With ``category``, the scene holds at least one object of that category (evaluation trials per category).
+    With ``category``, the scene holds at least one object of that category (evaluation trials per category);
+    ``SHAPE`` asks for one of the random shapes the grasp network never trained on.
     """
     if name not in SCENE_NAMES:
         raise SceneError(f"unknown scene '{name}': use one of {', '.join(SCENE_NAMES)} or a scene file (.json)")
-    if category is not None and category not in CATEGORIES + FAMILIES:
-        raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES + FAMILIES)}")
+    if category is not None and category not in CATEGORIES + FAMILIES + (SHAPE,):
+        raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES + FAMILIES + (SHAPE,))}")
     for attempt in range(MAX_ATTEMPTS):
         sampler = _Sampler(name, int(seed), attempt, category)
         try:

@@ -219,3 +219,17 @@ def test_household_objects_are_click_mode_trials_on_seeds_of_their_own(capsys):
     assert len({s.scene_seed for s in ten} | {s.scene_seed for s in household}) == len(CATEGORIES) + len(FAMILIES)
     assert main(["eval", "--objects", "household", "--trials", "1"]) == 2  # category mode would need a detector class
     assert "click mode only" in capsys.readouterr().err
+
+
+def test_shape_trials_aim_at_random_shapes_the_grasp_network_never_trained_on():
+    from hardware.sim import CATEGORIES, FAMILIES, SHAPE, build_scene_spec
+    from perception.training.grasp_data import GeneratorParams, is_held_out, shape_index
+
+    specs = trial_specs(("single", "cluttered"), ("click",), (SHAPE,), trials=3, seed=0, corrections=(True,))
+    earlier = trial_specs(("single", "cluttered"), ("click",), CATEGORIES + FAMILIES, trials=3, seed=0, corrections=(True,))
+    assert not {s.scene_seed for s in specs} & {s.scene_seed for s in earlier}
+    for spec in specs[:4]:
+        scene = build_scene_spec(spec.scene, spec.scene_seed, category=SHAPE)
+        target = scene.objects[scene.target]
+        assert target.category == SHAPE and is_held_out(SHAPE, target.urdf, GeneratorParams())
+        assert shape_index(target.urdf) % GeneratorParams().held_out_shape_every == 0
