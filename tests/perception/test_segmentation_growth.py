@@ -1,0 +1,62 @@
+"""Region growth: which parts join the prompted part's object, on height fields with exact heights."""
+from __future__ import annotations
+
+import numpy as np
+
+from perception.segmentation.growth import grow, object_of
+from perception.segmentation.inputs import SegmentationParams
+from perception.segmentation.scene import prepare
+from synthetic_rgbd import empty_table, height_field_frame
+
+PARAMS = SegmentationParams()
+RED, BLUE = (200, 40, 40), (40, 60, 200)
+
+
+def _members(scene, seed):
+    """Labels of the parts grown from the part at working pixel ``seed``."""
+    growth = grow(scene, int(scene.parts.labels[seed]), seed, PARAMS)
+    return set(np.flatnonzero(growth.member).tolist())
+
+
+def test_a_facet_a_small_step_up_joins_an_object_standing_on_it_does_not():
+    heights, rgb = empty_table()
+    heights[20:80, 20:60], rgb[20:80, 20:90] = 0.03, RED
+    heights[20:80, 60:90] = 0.038  # a facet 8 mm up: cut from the base by the graph, within merge_step
+    heights[40:60, 30:50] = 0.06  # a red box standing on the base
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    base, facet, on_top = labels[15, 12], labels[15, 37], labels[25, 20]
+    assert len({base, facet, on_top}) == 3 and min(base, facet, on_top) > 0
+    members = _members(scene, (15, 12))
+    assert base in members and facet in members
+    assert on_top not in members
+
+
+def test_pieces_cut_apart_by_something_lying_on_the_object_join_a_look_alike_across_table_does_not():
+    heights, rgb = empty_table()
+    heights[30:70, 20:80], rgb[30:70, 20:80] = 0.03, RED
+    heights[20:80, 46:54], rgb[20:80, 46:54] = 0.045, BLUE  # a blue bar lying across the red box
+    heights[30:70, 90:130], rgb[30:70, 90:130] = 0.03, RED  # a second red box, 5 working px away
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    left, right, look_alike = labels[25, 15], labels[25, 35], labels[25, 55]
+    assert len({left, right, look_alike}) == 3 and min(left, right, look_alike) > 0
+    members = _members(scene, (25, 15))
+    assert right in members
+    assert look_alike not in members
+    (region,) = object_of(scene, int(left), (25, 15), PARAMS)
+    assert region.contains((25, 35)) and not region.contains((25, 55)) and not region.contains((25, 25))
+
+
+def test_a_box_prompt_joins_parts_of_the_objects_colour_and_height_inside_the_box():
+    heights, rgb = empty_table()
+    heights[30:70, 20:60], rgb[30:70, 20:60] = 0.03, RED
+    heights[30:70, 70:110], rgb[30:70, 70:110] = 0.03, RED  # 5 working px of table between them
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    first, second = int(labels[25, 15]), int(labels[25, 45])
+    assert second not in _members(scene, (25, 15))  # a click keeps them apart
+    in_box = np.zeros(scene.parts.count, bool)
+    in_box[[first, second]] = True
+    growth = grow(scene, first, (25, 15), PARAMS, box_parts=in_box)
+    assert growth.member[second]
