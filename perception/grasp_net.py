@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import _compat_pickle
 import copy
+import json
 import os
 import pickle
 import types
@@ -38,12 +39,13 @@ from torch.nn.utils.fusion import fuse_conv_bn_eval
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
 from perception.postprocess import PostprocessParams, maps_to_camera, postprocess_net_output
-from perception.preprocess import NET_INPUT_SIZE, CropTransform, preprocess
+from perception.preprocess import NET_INPUT_SIZE, CropTransform, preprocess, table_pixels_per_metre
 from perception.types import GraspMaps
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "grasp_net.pt"
 INPUT_CHANNELS = 4  # depth, R, G, B
 MAX_DEFAULT_THREADS = 4  # beyond 4 threads a 224x224 ch16 forward pass gains nothing on CPU
+MIN_CROP_PX = 56  # a camera far above the table: upsampling a smaller crop by more than 4x shows only blur
 
 
 class ResidualBlock(nn.Module):
@@ -278,6 +280,19 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     return {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}
 
 
+def _training_scale(weights: Path) -> float | None:
+    """input.pixels_per_metre of the metadata next to ``weights`` (None when there is none or it says none)."""
+    metadata = weights.with_suffix(".json")
+    if not metadata.is_file():
+        return None
+    try:
+        value = json.loads(metadata.read_text()).get("input", {}).get("pixels_per_metre")
+    except (OSError, ValueError, AttributeError) as exc:
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{metadata}: cannot read the weights' metadata ({exc}): "
+                                                                "fix or delete it") from None
+    return None if value is None else float(value)
+
+
 def network_from_state_dict(state: dict[str, torch.Tensor], source: str = "state dict") -> GenerativeResnet:
     """A GenerativeResnet in eval mode with ``state`` loaded; its channel size is read from conv1.
 
@@ -334,14 +349,17 @@ class GraspNetwork:
     """Frame in, grasp maps out: pre-processing, a folded channels-last GR-ConvNet, post-processing."""
 
     def __init__(self, model: GenerativeResnet, source: str, *, fold: bool = True, channels_last: bool = True,
-                 postprocess: PostprocessParams = PostprocessParams(), crop_size: int = NET_INPUT_SIZE):
+                 postprocess: PostprocessParams = PostprocessParams(), pixels_per_metre: float | None = None):
+        """``pixels_per_metre``: the table's pixel scale in the images the network was trained on; a frame of
+        another scale is seen through a crop resized to it. None (weights that do not say, such as the Cornell
+        reference): a fixed 224 px crop."""
         model = model.eval()
         self.channel_size = model.channel_size
         self.source = source
         self.folded = fold
         self.channels_last = channels_last
         self.postprocess_params = postprocess
-        self.crop_size = crop_size
+        self.pixels_per_metre = pixels_per_metre
         self.model = fold_batchnorm(model) if fold else model
         if channels_last:
             self.model = self.model.to(memory_format=torch.channels_last)
@@ -350,11 +368,10 @@ class GraspNetwork:
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None, *, num_threads: int | None = None, fold: bool = True,
-             channels_last: bool = True, postprocess: PostprocessParams = PostprocessParams(),
-             crop_size: int = NET_INPUT_SIZE) -> "GraspNetwork":
+             channels_last: bool = True, postprocess: PostprocessParams = PostprocessParams()) -> "GraspNetwork":
         """Load a checkpoint (None = the shipped perception/weights/grasp_net.pt).
 
-        crop_size: camera pixels of the centred square the network sees (resized to 224).
+        The training scale comes from the metadata beside it (``grasp_net.json``: input.pixels_per_metre).
         """
         if path is None:
             if not DEFAULT_WEIGHTS.is_file():
@@ -365,7 +382,7 @@ class GraspNetwork:
         model = network_from_state_dict(read_checkpoint(path), source=str(path))
         configure_threads(num_threads)
         return cls(model, str(path), fold=fold, channels_last=channels_last, postprocess=postprocess,
-                   crop_size=crop_size)
+                   pixels_per_metre=_training_scale(path))
 
     @classmethod
     def untrained(cls, channel_size: int = 16, seed: int = 0, **kwargs) -> "GraspNetwork":
@@ -375,9 +392,18 @@ class GraspNetwork:
         return cls(GenerativeResnet(INPUT_CHANNELS, channel_size).eval(), f"untrained (random init, seed {seed})",
                    **kwargs)
 
+    def crop_size(self, depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray | None = None) -> int:
+        """Camera pixels of the square that shows the table at the network's training scale (224 when the
+        weights name none), at most the image's short side."""
+        h, w = depth.shape
+        size = NET_INPUT_SIZE
+        if self.pixels_per_metre is not None:
+            size = round(NET_INPUT_SIZE * table_pixels_per_metre(depth, K, T_base_camera) / self.pixels_per_metre)
+        return int(np.clip(size, MIN_CROP_PX, min(h, w)))
+
     def default_crop(self, frame: RGBDFrame) -> CropTransform:
-        """The centred crop the network sees (crop_size camera px, or the image's short side if smaller)."""
-        size = min(self.crop_size, frame.height, frame.width)
+        """The centred crop the network sees, resized to 224 px."""
+        size = self.crop_size(frame.depth, frame.K, frame.T_base_camera)
         return CropTransform.centered((frame.height, frame.width), size, NET_INPUT_SIZE)
 
     def infer(self, x: np.ndarray | torch.Tensor) -> np.ndarray:

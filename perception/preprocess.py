@@ -4,6 +4,10 @@ Normalisation follows the original GR-ConvNet code: depth in metres minus its
 mean, clipped to [-1, 1]; RGB divided by 255 minus the mean over all pixels and
 channels. Depth holes (0, NaN, inf) are filled with the nearest valid reading
 before normalisation, so a hole never reads as "very close" to the network.
+
+A network sees objects at the pixel scale it was trained at: ``table_pixels_per_metre``
+measures a frame's scale so that the crop can be resized to the network's
+(``GraspNetwork.default_crop``).
 """
 from __future__ import annotations
 
@@ -99,6 +103,28 @@ class CropTransform:
         if self.size > self.out_size and interpolation == cv2.INTER_LINEAR:
             interpolation = cv2.INTER_AREA  # downscaling: average instead of alias
         return cv2.resize(patch, (self.out_size, self.out_size), interpolation=interpolation)
+
+
+def table_pixels_per_metre(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray | None = None) -> float:
+    """Camera pixels per metre on the table where the optical axis meets it.
+
+    The distance is that of the table plane (base z = 0) along the optical axis when the camera pose is
+    known and looks down at it; otherwise (a dataset image without calibration) the median valid depth of
+    the image's central square, which is mostly table.
+    """
+    focal = float(np.asarray(K)[1, 1])
+    if T_base_camera is not None:
+        T = np.asarray(T_base_camera, dtype=np.float64)
+        height, axis_z = T[2, 3], T[2, 2]  # camera above the table; optical axis (camera z) in base z
+        if T.shape == (4, 4) and np.all(np.isfinite(T)) and height > 0 and axis_z < -0.1:
+            return focal / (height / -axis_z)
+    h, w = depth.shape
+    side = min(h, w) // 2
+    centre = depth[(h - side) // 2 : (h + side) // 2, (w - side) // 2 : (w + side) // 2]
+    valid = centre[np.isfinite(centre) & (centre > 0)]
+    if valid.size == 0:
+        raise PerceptionError(PerceptionReason.NO_DEPTH, "no valid depth in the image centre to measure its scale: check the depth camera")
+    return focal / float(np.median(valid))
 
 
 def fill_depth_holes(depth: np.ndarray, source: str = "frame") -> np.ndarray:

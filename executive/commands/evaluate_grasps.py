@@ -1,8 +1,10 @@
 """``executive evaluate-grasps``: rectangle-metric accuracy on Cornell or Jacquard, before and after correction.
 
 For every test image of the split: the network's maps on a 224 px crop
-(Cornell: a 224x224 crop around the centre of the ground-truth rectangles, as
-the GR-ConvNet evaluation does; Jacquard: the whole 1024x1024 image resized to
+(Cornell: a square crop around the centre of the ground-truth rectangles, as
+the GR-ConvNet evaluation does, of 224 px or, for weights that name their
+training scale, of the size that shows the table at that scale, measured with
+the nominal intrinsics below and the median depth; Jacquard: the whole 1024x1024 image resized to
 224), the target mask, the best in-mask grasp argmax(Q * M) ("raw") and that
 grasp after Algorithm 1 ("corrected"), each scored with the rectangle metric
 against the image's ground truth. The network's own best peak without any
@@ -36,8 +38,9 @@ KINECT_FOCAL_PX = 525.0
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", required=True, metavar="cornell:PATH|jacquard:PATH", help="dataset kind and folder")
     parser.add_argument("--weights", help="grasp network checkpoint (default: the shipped perception/weights/grasp_net.pt)")
-    parser.add_argument("--split", choices=("image", "object"), default="image",
-                        help="evaluate the test images of an image-wise or object-wise 90/10 split (default image)")
+    parser.add_argument("--split", choices=("image", "object", "all"), default="image",
+                        help="evaluate the test images of an image-wise or object-wise 90/10 split, or every image "
+                             "(a set no weights were trained on) (default image)")
     parser.add_argument("--limit", type=arguments.count, metavar="N", help="evaluate only the first N test images")
     parser.add_argument("--margin-px", type=arguments.number(0.0, 1000.0), help="correction margin delta in image pixels "
                                                         "(default 25 for Cornell, 5 for Jacquard, as the paper)")
@@ -89,7 +92,8 @@ def evaluate(dataset, indices, network, margin_px: float, progress=None) -> dict
         h, w = sample.depth.shape
         if cornell:
             centre = np.vstack([r.points for r in sample.rectangles]).mean(axis=0)
-            crop = CropTransform.around((float(centre[0]), float(centre[1])), (h, w), 224)
+            size = network.crop_size(sample.depth, _cornell_frame(sample).K)
+            crop = CropTransform.around((float(centre[0]), float(centre[1])), (h, w), size)
         else:
             crop = CropTransform.around(((w - 1) / 2, (h - 1) / 2), (h, w), min(h, w))
         maps = network.predict_arrays(sample.rgb, sample.depth, crop)
@@ -130,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--limit {args.limit}: give at least 1 image")
     try:
         dataset = open_dataset(args.dataset)
-        _, test = split_indices(dataset, args.split)
+        test = list(range(len(dataset))) if args.split == "all" else split_indices(dataset, args.split)[1]
         network = GraspNetwork.load(args.weights)
         if dataset.kind == "Cornell":
             import perception.segmentation  # noqa: F401 - fail before the loop when the segmenter is missing
@@ -170,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
              str(figures["images"]))]
     header = ("method", "accuracy raw", "accuracy corrected", "images evaluated")
     widths = [max(len(r[c]) for r in [header, *rows]) for c in range(4)]
-    print(f"{kind} ({args.split}-wise test split, {dataset.root}); masks: {masks}; margin {margin:g} px")
+    images = "every image" if args.split == "all" else f"{args.split}-wise test split"
+    print(f"{kind} ({images}, {dataset.root}); masks: {masks}; margin {margin:g} px")
     for row in [header, *rows]:
         print("  ".join(cell.ljust(width) for cell, width in zip(row, widths)).rstrip())
     failures = {k: report[k] for k in ("mask_failures", "no_grasp_in_mask") if report[k]}

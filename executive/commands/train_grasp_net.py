@@ -74,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
         accuracy_table,
         format_table,
         train,
-        weights_metadata,
+        training_scale, weights_metadata,
     )
 
     if args.generate is None and args.out is None and not args.trials:
@@ -117,7 +117,8 @@ def run(args: argparse.Namespace) -> int:
             commands = [manifest["command"]] + commands
         table = accuracy_table(args.out, args.data, args.reference)
         print(format_table(table))
-        metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands)
+        metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands,
+                                    training_scale(args.data))
         metadata_file.write_text(json.dumps(metadata, indent=1) + "\n")
         print(f"wrote {args.out} and {metadata_file}")
     except PerceptionError as exc:

@@ -531,9 +531,10 @@ def _plan_splits(params: GeneratorParams):
                                                    "hold out fewer objects")
 
 
-def render_scene(spec, seed: int, depth_noise: bool = True):
+def render_scene(spec, seed: int, depth_noise: bool = True, camera_pose: dict | None = None):
     """(frame, segmentation of object ids, SceneObjects, lowest point of each object) of a scene, as the
-    workcell's camera sees it.
+    workcell's camera sees it (or a camera at ``camera_pose``: SimCamera's position, look_at, up,
+    vertical_fov_deg).
 
     The same objects, settling time and camera (noise seeded with ``seed``) as
     ``SimWorkcell(spec, seed)``, without loading the arm: it stands outside the
@@ -549,7 +550,7 @@ def render_scene(spec, seed: int, depth_noise: bool = True):
     world = SimWorld()
     try:
         objects = load_scene_objects(world, spec)
-        camera = SimCamera(world, noise=depth_noise, seed=seed)
+        camera = SimCamera(world, noise=depth_noise, seed=seed, **(camera_pose or {}))
         world.advance(SETTLE_S)
         frame = camera.capture()
         segmentation = object_segmentation(camera, objects)

@@ -473,8 +473,19 @@ def format_table(rows: dict) -> str:
     return "\n".join(lines)
 
 
+def training_scale(data_folder: Path) -> float:
+    """The table's pixels per metre in the training images (one camera for the whole set)."""
+    from perception.preprocess import table_pixels_per_metre
+
+    first = next(iter(sorted((Path(data_folder) / "train").glob("*_RGB.png"))), None)
+    if first is None:
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_folder}/train holds no *_RGB.png image")
+    image = read_labelled_image(first)
+    return table_pixels_per_metre(image.depth, image.K, image.T_base_camera)
+
+
 def weights_metadata(weights: Path, config: TrainConfig, result: dict, table: dict, data_manifest: dict,
-                     commands: list[str]) -> dict:
+                     commands: list[str], pixels_per_metre: float) -> dict:
     """The metadata file shipped beside the weights."""
     import hashlib
 
@@ -487,7 +498,8 @@ def weights_metadata(weights: Path, config: TrainConfig, result: dict, table: di
         "input": {
             "size": NET_INPUT_SIZE,
             "channels": ["depth", "R", "G", "B"],
-            "crop": "centred square of 224 camera px (GraspNetwork.default_crop), no resize",
+            "crop": "centred square showing the table at pixels_per_metre, resized to 224 px (GraspNetwork.default_crop)",
+            "pixels_per_metre": pixels_per_metre,
             "normalisation": "depth in m, holes filled with the nearest reading, minus its mean, clipped to [-1, 1]; "
                              "RGB / 255 minus the mean over all pixels and channels (perception.preprocess)",
         },

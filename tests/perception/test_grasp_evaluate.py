@@ -52,6 +52,9 @@ class PeakAt:
     def __init__(self, u: int, v: int, angle: float, width: float):
         self.u, self.v, self.angle, self.width = u, v, angle, width
 
+    def crop_size(self, depth, K, T_base_camera=None):
+        return 224  # weights that name no training scale
+
     def predict_arrays(self, rgb, depth, crop):
         h, w = depth.shape
         vs, us = np.mgrid[0:h, 0:w]
@@ -86,6 +89,9 @@ def test_command_prints_the_table_and_json(tmp_path, capsys):
                  "--split", "object"]) == 0
     table = capsys.readouterr().out
     assert "accuracy raw" in table and "accuracy corrected" in table and "images evaluated" in table
+    assert main(["evaluate-grasps", "--dataset", f"jacquard:{tmp_path / 'jacquard'}", "--weights", str(weights),
+                 "--split", "all", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["images_evaluated"] == 10  # every image, not a test split
 
 
 def test_command_errors_are_one_line(tmp_path, capsys):

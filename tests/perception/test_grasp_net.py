@@ -205,3 +205,39 @@ def test_small_images_are_seen_whole_and_resized():
     assert (crop.size, crop.u0, crop.v0, crop.out_size) == (120, 20, 0, 224)
     maps = net.predict(frame)
     assert maps.quality.shape == (120, 160) and maps.quality[:, :20].max() == 0 and maps.quality[:, 20:140].max() > 0
+
+
+def _looking_down(height: float) -> np.ndarray:
+    """A camera ``height`` m above the table, optical axis straight down (OpenCV frame: x right, y down)."""
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    T[2, 3] = height
+    return T
+
+
+def test_the_crop_shows_the_table_at_the_scale_the_weights_were_trained_at():
+    K = np.array([[580.0, 0, 320], [0, 580.0, 240], [0, 0, 1]])
+    net = GraspNetwork(_random_bn_network(), "test", pixels_per_metre=580.0 / 0.75)
+    depth = np.full((480, 640), 0.75, np.float32)
+    assert net.crop_size(depth, K, _looking_down(0.75)) == 224  # the training camera: no resize
+    assert net.crop_size(depth, K, _looking_down(1.0)) == 168  # farther: a smaller crop, enlarged to 224
+    assert net.crop_size(depth, K, _looking_down(0.5)) == 336
+    # Without a usable pose (a dataset image) the distance is the central depth's median, objects and holes aside.
+    depth_06 = np.full((480, 640), 0.6, np.float32)
+    depth_06[230:250, 300:340] = 0.55
+    depth_06[100:140, 200:260] = 0.0
+    assert net.crop_size(depth_06, K, np.eye(4)) == 280
+    assert net.crop_size(depth, K, _looking_down(0.05)) == 480  # never beyond the image's short side
+    crop = net.default_crop(RGBDFrame(np.zeros((480, 640, 3), np.uint8), depth, K, _looking_down(1.0), 0.0))
+    assert (crop.size, crop.out_size) == (168, 224)
+    assert GraspNetwork(_random_bn_network(), "test").crop_size(depth, K, _looking_down(1.0)) == 224  # scale unknown
+
+
+def test_shipped_weights_name_their_training_scale_and_a_broken_metadata_file_is_one_clear_error(tmp_path):
+    assert GraspNetwork.load().pixels_per_metre == pytest.approx(772.55, abs=0.01)  # 0.75 m, 45 degree field of view
+    weights = tmp_path / "net.pt"
+    grasp_net.save_state_dict(_random_bn_network(), weights)
+    assert GraspNetwork.load(weights).pixels_per_metre is None
+    weights.with_suffix(".json").write_text("{not json")
+    with pytest.raises(PerceptionError, match="net.json: cannot read the weights' metadata"):
+        GraspNetwork.load(weights)

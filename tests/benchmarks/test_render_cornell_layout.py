@@ -1,0 +1,37 @@
+"""benchmarks/render_cornell_layout.py: a set that evaluate-grasps reads as Cornell, seen by a Kinect-like camera."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from perception.training.datasets import open_dataset
+
+SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks/render_cornell_layout.py"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("render_cornell_layout", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_rendered_images_read_as_cornell_with_their_target_rectangles_at_the_kinect_scale(tmp_path):
+    from perception.preprocess import table_pixels_per_metre
+
+    script = _script()
+    assert script.render_set(tmp_path, images=2, seed=3, rectangles=4, log=lambda line: None) == 2
+    dataset = open_dataset(f"cornell:{tmp_path}")
+    assert len(dataset) == 2
+    K = np.array([[script.KINECT_FOCAL_PX, 0, 319.5], [0, script.KINECT_FOCAL_PX, 239.5], [0, 0, 1]])
+    for i in range(2):
+        sample = dataset[i]
+        assert sample.rgb.shape == (480, 640, 3) and sample.depth.shape == (480, 640)
+        assert 1 <= len(sample.rectangles) <= 4
+        centre = np.vstack([r.points for r in sample.rectangles]).mean(axis=0)
+        assert sample.depth[int(centre[1]), int(centre[0])] < np.median(sample.depth)  # on the object, above the table
+        # What evaluate-grasps measures with Cornell's nominal intrinsics: the camera 0.6 m above the table.
+        assert table_pixels_per_metre(sample.depth, K) == pytest.approx(script.KINECT_FOCAL_PX / script.HEIGHT_M, rel=0.03)
