@@ -111,8 +111,8 @@ def start_stdin_reader(runner: Runner, fd: int | None = None) -> threading.Threa
     return thread
 
 
-def parse_listen(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` or ``PORT`` (loopback) -> (host, port); UserError on a bad value."""
+def parse_listen(text: str, option: str = "--listen") -> tuple[str, int]:
+    """``HOST:PORT`` or ``PORT`` (loopback) -> (host, port); UserError, naming ``option``, on a bad value."""
     host, sep, port = text.rpartition(":")
     if not sep:
         host, port = "127.0.0.1", text
@@ -120,9 +120,9 @@ def parse_listen(text: str) -> tuple[str, int]:
     try:
         number = int(port)
     except ValueError:
-        raise UserError(f"--listen {text!r}: expected HOST:PORT (e.g. 127.0.0.1:7000)") from None
+        raise UserError(f"{option} {text!r}: expected [HOST:]PORT (e.g. 127.0.0.1:7000 or 7000)") from None
     if not 0 <= number <= 65535:
-        raise UserError(f"--listen {text!r}: port must be 0..65535")
+        raise UserError(f"{option} {text!r}: port must be 0..65535")
     return host or "127.0.0.1", number
 
 
@@ -134,6 +134,15 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False  # a host name: it may resolve to any interface
+
+
+def listening_socket(host: str, port: int, option: str) -> socket.socket:
+    """A socket listening on (host, port); UserError, naming ``option``, when it cannot be had (a port in use)."""
+    try:
+        return socket.create_server((host, port), family=socket.AF_INET6 if ":" in host else socket.AF_INET)
+    except (OSError, OverflowError) as exc:
+        raise UserError(f"{option} {host}:{port}: cannot listen ({getattr(exc, 'strerror', None) or exc}); "
+                        f"name another port, or {option} {host}:0 for any free one") from None
 
 
 def read_token_file(path: Path) -> bytes:
@@ -148,7 +157,7 @@ def read_token_file(path: Path) -> bytes:
     return token
 
 
-def _offered_token(line: bytes) -> bytes | None:
+def offered_token(line: bytes) -> bytes | None:
     """The token of an ``auth TOKEN`` or ``{"op": "auth", "token": "..."}`` line, None for any other line."""
     text = line.strip()
     if text.startswith(b"{"):
@@ -194,10 +203,7 @@ class TcpServer:
         self.token = token
         self.max_clients = max_clients
         self.idle_timeout_s = idle_timeout_s
-        try:
-            self.sock = socket.create_server((host, port), family=socket.AF_INET6 if ":" in host else socket.AF_INET)
-        except (OSError, OverflowError) as exc:
-            raise UserError(f"--listen {host}:{port}: cannot listen ({getattr(exc, 'strerror', None) or exc})") from None
+        self.sock = listening_socket(host, port, "--listen")
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()[:2]
         self._ids = itertools.count(1)
@@ -336,7 +342,7 @@ class TcpServer:
             self.runner.submit_lines(lines, connection.name)
 
     def _authenticate(self, connection: _Connection, line: bytes) -> bool:
-        offered = _offered_token(line)
+        offered = offered_token(line)
         accepted = offered is not None and hmac.compare_digest(offered, self.token)
         ack = {"event": "ack", "accepted": accepted, "op": "auth"}
         if not accepted:

@@ -1,4 +1,5 @@
-"""Per-cycle images: the camera image with the raw grasp (red), the corrected grasp (blue) and the mask outline."""
+"""Per-cycle images: the camera image with the raw grasp (red), the corrected grasp (blue) and the mask outline
+(drawn here for --save-images, or as an outline in the stage event for the console to draw)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -20,6 +21,16 @@ def grasp_corners(grasp: Grasp2D) -> np.ndarray:
     across = np.array([-np.sin(grasp.angle), np.cos(grasp.angle)]) * grasp.width / 4.0
     centre = np.array([u, v])
     return np.array([centre - along - across, centre + along - across, centre + along + across, centre - along + across])
+
+
+def mask_outline(mask: np.ndarray, tolerance_px: float = 1.5) -> list[list[int]]:
+    """The largest region's outline as [[u, v], ...] camera pixels, simplified to within ``tolerance_px``
+    (a few dozen points: small enough for every cycle's stage event)."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return []
+    largest = max(contours, key=cv2.contourArea)
+    return cv2.approxPolyDP(largest, tolerance_px, closed=True).reshape(-1, 2).tolist()
 
 
 def draw_cycle(rgb: np.ndarray, mask: np.ndarray | None, raw: Grasp2D | None, corrected: Grasp2D | None) -> np.ndarray:

@@ -16,6 +16,11 @@ waiting costs no CPU and a run does not depend on when instructions arrive.
 With ``--realtime`` robot time follows the wall clock (also when idle) and
 perception takes the robot time it takes, as on the real arm.
 
+``idle_hooks`` run on the loop's thread between iterations while no
+instruction runs or is queued (at least every IDLE_POLL_S): work that must
+happen on the thread that owns the robot (pybullet's client), such as the
+console's preview image, but must never delay a cycle's tick.
+
 A ``cancel`` handled in step 1 pre-empts the cycle in step 2 of the same
 iteration (the cancel guard fails and the running stage is terminated, a
 moving arm is stopped), so the arm stops before the next physics step; a
@@ -63,6 +68,7 @@ class Runner:
         self._leaving: set[str] = set()  # clients that sent quit or closed: closed once their cycles reported
         self._interrupted: int | None = None
         self._is_set_up = False
+        self.idle_hooks: list[Callable[[], None]] = []
 
     # -- thread-safe entry points ------------------------------------------------------------
     def submit(self, line: str | bytes, client: str = "stdin") -> None:
@@ -149,10 +155,19 @@ class Runner:
                 except BaseException:
                     self.stack.robot.arm.stop()  # whatever went wrong, the arm does not keep moving
                     raise
+            if self.stack.instructions.idle and self.inbox.empty():
+                self._run_idle_hooks()
             if self.finished:
                 self.handle_inbox()  # lines that came after quit are answered, not lost
                 self.stack.robot.arm.stop()
                 return EXIT_OK
+
+    def _run_idle_hooks(self) -> None:
+        for hook in self.idle_hooks:
+            try:
+                hook()
+            except Exception as exc:  # an observer's bug must not stop the executive
+                print(f"executive: internal error between ticks: {bug_line(exc)}", file=sys.stderr)
 
     def run_until(self, condition: Callable[[], bool], max_ticks: int) -> bool:
         """Step until ``condition()`` holds (True) or ``max_ticks`` pass (False); for tests and benchmarks."""

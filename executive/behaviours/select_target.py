@@ -8,6 +8,7 @@ from py_trees.ports import PortInformation
 from executive.behaviours.base import StageBehaviour
 from executive.behaviours.ports import NumberPort
 from executive.errors import CycleReason
+from executive.images import mask_outline
 from executive.instructions import Instruction
 from hardware.types import RGBDFrame
 from perception.appearance import colour_match, colour_signature, same_colour
@@ -86,13 +87,18 @@ class SelectTarget(StageBehaviour):
                 last_colour: np.ndarray | None, failed: list):
         if instruction.op == "click":
             mask = self._clicked_target(instruction, frame, last_seen, last_colour)
+            detection = None
         else:
             found = self.stack.detector.find(frame, instruction.category)
             mask = self.stack.segment(frame, BoxPrompt(*found.box, votes=found.votes))
+            detection = {"box": found.box, "category": found.category, "confidence": found.confidence}
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
         # Only a retried click needs to recognise its object; a category is detected again.
         follow = instruction.op == "click" and mask.mask.any()
-        return mask, TargetSighting(mask, colour_signature(frame, mask.mask)) if follow else TargetSighting(), candidates
+        # The outline and the box go into the stage's end event, for the console's overlay.
+        shown = {"outline": mask_outline(mask.mask), "detection": detection}
+        sighting = TargetSighting(mask, colour_signature(frame, mask.mask)) if follow else TargetSighting()
+        return mask, sighting, candidates, shown
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
         """``maps`` when the network's view held the whole target, else the network again on a crop of the
@@ -154,7 +160,8 @@ class SelectTarget(StageBehaviour):
         status, selected = self.poll_work()
         if status != Status.SUCCESS:
             return status
-        mask, seen, candidates = selected
+        mask, seen, candidates, shown = selected
+        self.report(target=shown)
         self._set_output("seen", seen)  # also when it fails: a retry follows the target from here
         if not candidates:
             return self.fail(PerceptionReason.NO_GRASP_IN_MASK, "the grasp network proposes no grasp inside the target mask")

@@ -44,6 +44,10 @@ raw and corrected grasp in pixels and base frame, timings_ms).
 remote control: --listen binds to loopback unless HOST names another address; any other address needs
 --token-file (the clients' first line is `auth TOKEN`). There is no TLS: tunnel the port over SSH elsewhere.
 
+operator console: --ui [HOST:]PORT serves a web page beside stdin or --listen (open the printed URL): the
+live camera image with the last cycle's mask, grasps and box, click to grasp, a category picker, the tree
+as it ticks, stages, results, acks, Cancel and Stop. Same instructions, same token rule.
+
 example:
   printf 'grasp banana\\nquit\\n' | executive run trees/grasp_cycle.xml
 """
@@ -65,9 +69,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=arguments.seed, default=DEFAULT_SEED, help=f"scene seed (default: {DEFAULT_SEED})")
     parser.add_argument("--listen", metavar="HOST:PORT",
                         help="serve instructions to TCP clients (loopback unless HOST says otherwise) instead of stdin")
+    parser.add_argument("--ui", metavar="[HOST:]PORT",
+                        help="also serve the operator console, a web page (loopback unless HOST says otherwise; "
+                             "0 for any free port): camera, click to grasp, categories, the tree, Stop")
     parser.add_argument("--token-file", type=Path, metavar="FILE",
-                        help="a shared secret (one line, at least 16 characters) every TCP client must send first as "
-                             "`auth TOKEN`; required to --listen on an address other than loopback")
+                        help="a shared secret (one line, at least 16 characters) every TCP client and console page must send "
+                             "first as `auth TOKEN`; required to --listen or --ui on an address other than loopback")
     parser.add_argument("--max-clients", type=arguments.integer(1, 256), default=DEFAULT_MAX_CLIENTS,
                         help=f"TCP clients served at once; more are refused (default: {DEFAULT_MAX_CLIENTS})")
     parser.add_argument("--idle-timeout", type=arguments.number(1.0, 86400.0), default=DEFAULT_IDLE_TIMEOUT_S,
@@ -107,8 +114,12 @@ def run(args: argparse.Namespace) -> int:
     tree = load_tree(args.tree or TREE_FILE)
     listen = parse_listen(args.listen) if args.listen else None
     token = read_token_file(args.token_file) if args.token_file else None
-    if args.token_file and listen is None:
-        raise UserError("--token-file guards TCP clients: use it with --listen HOST:PORT")
+    if args.token_file and listen is None and args.ui is None:
+        raise UserError("--token-file guards TCP clients and console pages: use it with --listen HOST:PORT or --ui HOST:PORT")
+    ui = None
+    if args.ui is not None:
+        from executive.console import check_ui_address
+        ui = check_ui_address(args.ui, token)
     if listen is not None and token is None and not is_loopback(listen[0]):
         raise UserError(f"--listen {args.listen} lets other machines drive the arm: give a shared secret with "
                         "--token-file FILE (clients then send `auth TOKEN` first), or listen on 127.0.0.1 and tunnel "
@@ -148,9 +159,15 @@ def run(args: argparse.Namespace) -> int:
     runner = Runner(tree, stack, tick_hz=args.tick_hz, reproducible=not (args.realtime or kinova))
     previous = {sig: signal.signal(sig, lambda signum, frame: runner.interrupt(128 + signum))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
-    server = None
+    server = console = None
     try:
         runner.setup()
+        if ui is not None:
+            from executive.console import Console, idle_image_source
+            console = Console(runner, *ui, token=token, max_clients=args.max_clients,
+                              idle_image=idle_image_source(stack)).start()
+            guard = "pages must give the token first" if token else "loopback only"
+            print(f"executive run: console at {console.url} ({guard}; no TLS)", file=sys.stderr)
         if listen is not None:
             server = TcpServer(runner, *listen, token=token, max_clients=args.max_clients,
                                idle_timeout_s=args.idle_timeout).start()
@@ -164,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(sig, handler)
         if server is not None:
             server.close()
+        if console is not None:
+            console.close()
         stack.close()
         log.close()
         _restore_stdout(events_out, saved_stdout)
