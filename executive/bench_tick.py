@@ -8,6 +8,9 @@
   held mid-cycle at the Pick stage, so a tick walks the whole running branch:
   the cycle sequence, the cancel guard (a Parallel), the bounded retry, the
   attempt's sequence and the leaf, including the stage-event bookkeeping.
+- ``tick_overhead_console``: the same with the operator console attached (executive.console) and one page
+  connected and subscribed, reading every message: the post-tick status snapshot and the camera wrapper
+  are in each tick.
 - ``instruction_to_first_motion``: wall time from the accepted acknowledgement
   of a click on the default scene's first object to the first ``arm.execute``
   call (perception, target selection, correction and planning included), each
@@ -15,7 +18,9 @@
 """
 from __future__ import annotations
 
+import asyncio
 import statistics
+import threading
 import time
 import types
 from pathlib import Path
@@ -53,8 +58,24 @@ def _instant(cls: type, hold: bool) -> type:
     return types.new_class(cls.__name__, (cls,), {"register": False}, body)
 
 
-def tick_overhead(ticks: int = 2000, held_stage: str = "Pick", tree_file: Path = TREE_FILE) -> dict:
-    """Per-tick time of the tree itself, held at ``held_stage`` (a leaf name in the tree)."""
+def _watching_page(url: str) -> threading.Thread:
+    """A console page's websocket in a daemon thread: subscribes, then reads every message until closed."""
+    import aiohttp
+
+    async def watch() -> None:
+        async with aiohttp.ClientSession() as session, session.ws_connect(url) as socket:
+            await socket.send_str("subscribe")
+            async for _ in socket:
+                pass
+
+    thread = threading.Thread(target=asyncio.run, args=(watch(),), name="bench-page", daemon=True)
+    thread.start()
+    return thread
+
+
+def tick_overhead(ticks: int = 2000, held_stage: str = "Pick", tree_file: Path = TREE_FILE, console: bool = False) -> dict:
+    """Per-tick time of the tree itself, held at ``held_stage`` (a leaf name in the tree); with ``console``,
+    the operator console attached and one page watching."""
     registry = {  # stage leaves lose their work; the instruction wait, cancel guard and report stay real
         tag: _instant(cls, hold=False) if issubclass(cls, StageBehaviour) and cls.STAGE else cls
         for tag, cls in REGISTRY.items()
@@ -68,6 +89,29 @@ def tick_overhead(ticks: int = 2000, held_stage: str = "Pick", tree_file: Path =
     for node in tree.root.iterate():
         if node.name.rsplit(".", 1)[-1] == held_stage:
             node.update = lambda: Status.RUNNING
+    attached = None
+    if console:
+        from executive.console import Console
+        from executive.runner import Runner
+
+        runner = Runner(tree, stack)
+        attached = Console(runner).start()
+        page = _watching_page(f"ws://127.0.0.1:{attached.address[1]}/socket")
+        deadline = time.monotonic() + 10.0
+        while not stack.events.subscribers and page.is_alive() and time.monotonic() < deadline:
+            runner.handle_inbox()  # the page's connection and its subscribe line
+            time.sleep(0.01)
+        if not stack.events.subscribers:
+            attached.close()
+            raise RuntimeError("the console's page did not subscribe within 10 s")
+    try:
+        return _held_ticks(tree, stack, clock, ticks, held_stage)
+    finally:
+        if attached is not None:
+            attached.close()
+
+
+def _held_ticks(tree, stack: Stack, clock: list, ticks: int, held_stage: str) -> dict:
     stack.instructions.accept(Request("click", u=1, v=1), "bench")
     for _ in range(5):  # run into the held stage
         tree.tick()
@@ -125,8 +169,9 @@ def instruction_to_first_motion(weights: str | Path | None = None, runs: int = 3
 
 
 def run(weights: str | Path | None = None, ticks: int = 2000, runs: int = 3, **options) -> dict:
-    """Both figures; ``weights`` is the grasp network (None: the shipped weights)."""
+    """Every figure; ``weights`` is the grasp network (None: the shipped weights)."""
     return {
         "tick_overhead": tick_overhead(ticks=ticks),
+        "tick_overhead_console": tick_overhead(ticks=ticks, console=True),
         "instruction_to_first_motion": instruction_to_first_motion(weights=weights, runs=runs, **options),
     }

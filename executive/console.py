@@ -34,6 +34,7 @@ import collections
 import hmac
 import itertools
 import json
+import socket
 import struct
 import sys
 import threading
@@ -112,9 +113,9 @@ def frame_message(rgb: np.ndarray, stamp: float, source: str, captured_ms: float
 class _Page:
     """One websocket client: the messages waiting for it (events as text, then at most the newest frame)."""
 
-    def __init__(self, name: str, socket: web.WebSocketResponse, authenticated: bool):
+    def __init__(self, name: str, websocket: web.WebSocketResponse, authenticated: bool):
         self.name = name
-        self.socket = socket
+        self.socket = websocket
         self.authenticated = authenticated
         self.registered = False
         self.reader = LineReader()
@@ -131,13 +132,15 @@ class Console:
     thread; ``close()`` detaches it and closes every page.
     """
 
-    def __init__(self, runner: Runner, host: str = "127.0.0.1", port: int = 0, token: bytes | None = None,
+    def __init__(self, runner: Runner, sock: socket.socket | None = None, token: bytes | None = None,
                  max_clients: int = DEFAULT_MAX_CLIENTS, idle_image: Callable[[], np.ndarray | None] | None = None):
+        """``sock``: a listening socket (``listening_socket``, bound before anything is built, so a port in
+        use is told at once); None: any free loopback port."""
         self.runner = runner
         self.stack = runner.stack
         self.token = token
         self.max_clients = max_clients
-        self.sock = listening_socket(host, port, "--ui")
+        self.sock = sock if sock is not None else listening_socket("127.0.0.1", 0, "--ui")
         self.address = self.sock.getsockname()[:2]
         self._idle_image = idle_image
         self._nodes = [node for node, _ in tree_nodes(runner.tree.root)]
@@ -233,9 +236,9 @@ class Console:
         app.router.add_get("/socket", self._socket)
         for path, name in PAGE_FILES.items():
             app.router.add_get(path, self._page_file(name))
-        runner = web.AppRunner(app, access_log=None, handle_signals=False)
+        runner = web.AppRunner(app, access_log=None, handle_signals=False, shutdown_timeout=1.0)
         await runner.setup()
-        await web.SockSite(runner, self.sock, shutdown_timeout=1.0).start()
+        await web.SockSite(runner, self.sock).start()
         frames = asyncio.create_task(self._encode_frames())
         self._running.set()
         await self._stopped.wait()
@@ -307,9 +310,9 @@ class Console:
     async def _socket(self, request: web.Request) -> web.StreamResponse:
         if len(self._pages) >= self.max_clients:
             return web.Response(status=503, text=f"the executive serves at most {self.max_clients} pages at once")
-        socket = web.WebSocketResponse(heartbeat=30.0, max_msg_size=16 * MAX_LINE_LENGTH)
-        await socket.prepare(request)
-        page = _Page(f"ui-{next(self._ids)}", socket, authenticated=self.token is None)
+        websocket = web.WebSocketResponse(heartbeat=30.0, max_msg_size=16 * MAX_LINE_LENGTH)
+        await websocket.prepare(request)
+        page = _Page(f"ui-{next(self._ids)}", websocket, authenticated=self.token is None)
         self._pages[page.name] = page
         self.pages = len(self._pages)
         sender = asyncio.create_task(self._send_to(page))
@@ -317,12 +320,12 @@ class Console:
         if page.authenticated:
             self._register(page)
         try:
-            async for message in socket:
-                if message.type != WSMsgType.TEXT:
-                    continue  # the page sends lines only
+            async for message in websocket:
+                if message.type != WSMsgType.TEXT or page.closing:
+                    continue  # a page sends lines only; one being closed (refused, or after quit) is not heard
                 lines = page.reader.feed(message.data.encode("utf-8") + b"\n")
                 if not page.authenticated and lines and not self._authenticate(page, lines.pop(0)):
-                    break
+                    continue  # its sender closes it once the refusal has gone out
                 self.runner.submit_lines(lines, page.name)
         finally:
             del self._pages[page.name]
@@ -330,7 +333,7 @@ class Console:
             if page.registered:
                 self.runner.disconnect(page.name)
             sender.cancel()
-        return socket
+        return websocket
 
     def _register(self, page: _Page) -> None:
         page.registered = True
@@ -347,11 +350,12 @@ class Console:
             ack["message"] = "wrong token" if offered is not None else \
                 "this executive needs a token: send 'auth TOKEN' as the first line"
             print(f"executive run: refused page {page.name} ({ack['message']})", file=sys.stderr)
-            page.closing = True
         self._queue_text(page, encode(ack))
         if accepted:
             page.authenticated = True
             self._register(page)
+        else:
+            self._close_when_sent(page)
         return accepted
 
     def _close_when_sent(self, page: _Page) -> None:
@@ -375,10 +379,11 @@ class Console:
             pass  # the page went away; its handler unregisters it
 
 
-def check_ui_address(text: str, token: bytes | None) -> tuple[str, int]:
-    """The (host, port) of ``--ui``; UserError when it is malformed, or off loopback without a token."""
+def ui_socket(text: str, token: bytes | None) -> socket.socket:
+    """The listening socket of ``--ui [HOST:]PORT``; UserError when the value is malformed, the port cannot be
+    had, or the address is off loopback without a token."""
     host, port = parse_listen(text, "--ui")
     if token is None and not is_loopback(host):
         raise UserError(f"--ui {text} lets other machines drive the arm: give a shared secret with --token-file FILE "
                         "(the page asks for it), or serve on 127.0.0.1 and tunnel (ssh -L PORT:127.0.0.1:PORT)")
-    return host, port
+    return listening_socket(host, port, "--ui")

@@ -98,6 +98,7 @@ def format_table(figures: dict) -> str:
         tick = figures["tick"]
         lines.append("-- executive")
         lines.append(f"{'tree overhead per tick':<38} {_cell(tick['tick_overhead'])}   target <= 0.3 ms")
+        lines.append(f"{'  the same, console attached':<38} {_cell(tick['tick_overhead_console'])}   target <= 0.3 ms")
         lines.append(f"{'instruction to first arm motion':<38} {_cell(tick['instruction_to_first_motion'])}")
     if "sim" in figures:
         lines.append("-- simulation")

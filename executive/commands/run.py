@@ -1,6 +1,7 @@
 """``executive run [TREE]``: run the grasp cycle of a tree file on the simulated arm (or, with ``--backend
 kinova``, a real Jaco2 over rosbridge, see docs/kinova.md), taking instructions from stdin (or TCP clients
-with ``--listen``) and writing JSON events to stdout (or ``--events FILE``).
+with ``--listen``), and from the pages of the operator console with ``--ui`` (executive.console), and writing
+JSON events to stdout (or ``--events FILE``).
 
 Instructions, one per line: ``click U V``, ``grasp CATEGORY``, ``cancel [ID]``,
 ``stop``, ``status``, ``quit`` (or the JSON forms, see executive.instructions).
@@ -116,10 +117,10 @@ def run(args: argparse.Namespace) -> int:
     token = read_token_file(args.token_file) if args.token_file else None
     if args.token_file and listen is None and args.ui is None:
         raise UserError("--token-file guards TCP clients and console pages: use it with --listen HOST:PORT or --ui HOST:PORT")
-    ui = None
+    console_socket = None
     if args.ui is not None:
-        from executive.console import check_ui_address
-        ui = check_ui_address(args.ui, token)
+        from executive.console import ui_socket
+        console_socket = ui_socket(args.ui, token)  # bound now: a port in use is told before anything is built
     if listen is not None and token is None and not is_loopback(listen[0]):
         raise UserError(f"--listen {args.listen} lets other machines drive the arm: give a shared secret with "
                         "--token-file FILE (clients then send `auth TOKEN` first), or listen on 127.0.0.1 and tunnel "
@@ -162,9 +163,9 @@ def run(args: argparse.Namespace) -> int:
     server = console = None
     try:
         runner.setup()
-        if ui is not None:
+        if console_socket is not None:
             from executive.console import Console, idle_image_source
-            console = Console(runner, *ui, token=token, max_clients=args.max_clients,
+            console = Console(runner, console_socket, token=token, max_clients=args.max_clients,
                               idle_image=idle_image_source(stack)).start()
             guard = "pages must give the token first" if token else "loopback only"
             print(f"executive run: console at {console.url} ({guard}; no TLS)", file=sys.stderr)

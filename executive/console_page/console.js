@@ -9,7 +9,7 @@ const MAX_LIST_ITEMS = 200;
 const GREEN = "#00c853", RED = "#e53935", BLUE = "#1e88e5", AMBER = "#ffb300";
 
 // What the page shows; window.consoleState lets a test (or a curious operator) read it.
-const state = { image: null, overlay: {}, stages: [], frameLatenciesMs: [], framesShown: 0, client: null };
+const state = { image: null, overlay: {}, stages: [], frameLatenciesMs: [], captures: [], framesShown: 0, client: null };
 window.consoleState = state;
 let socket = null;
 
@@ -82,7 +82,8 @@ function onFrame(buffer) {
     // Capture and display are on the same machine's clock: the difference is the whole way to the screen.
     const latency = Date.now() - header.captured_ms;
     state.frameLatenciesMs.push(latency);
-    if (state.frameLatenciesMs.length > 1000) state.frameLatenciesMs.shift();
+    state.captures.push({ source: header.source, captured_ms: header.captured_ms });
+    if (state.captures.length > 1000) { state.frameLatenciesMs.shift(); state.captures.shift(); }
     state.framesShown += 1;
     $("frame-info").textContent = `${header.source} frame, robot t ${header.stamp.toFixed(2)} s, ${latency.toFixed(0)} ms to screen`;
   });
