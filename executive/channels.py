@@ -157,7 +157,7 @@ def read_token_file(path: Path) -> bytes:
     return token
 
 
-def offered_token(line: bytes) -> bytes | None:
+def _offered_token(line: bytes) -> bytes | None:
     """The token of an ``auth TOKEN`` or ``{"op": "auth", "token": "..."}`` line, None for any other line."""
     text = line.strip()
     if text.startswith(b"{"):
@@ -170,6 +170,15 @@ def offered_token(line: bytes) -> bytes | None:
         return None
     words = text.split()
     return words[1] if len(words) == 2 and words[0].lower() == b"auth" else None
+
+
+def auth_ack(line: bytes, token: bytes) -> dict:
+    """The answer to a client's first line when a token is needed: accepted, or refused with its reason."""
+    offered = _offered_token(line)
+    if offered is not None and hmac.compare_digest(offered, token):
+        return {"event": "ack", "accepted": True, "op": "auth"}
+    message = "wrong token" if offered is not None else "this executive needs a token: send 'auth TOKEN' as the first line"
+    return {"event": "ack", "accepted": False, "op": "auth", "reason": Rejection.UNAUTHORIZED, "message": message}
 
 
 class _Connection:
@@ -342,13 +351,9 @@ class TcpServer:
             self.runner.submit_lines(lines, connection.name)
 
     def _authenticate(self, connection: _Connection, line: bytes) -> bool:
-        offered = offered_token(line)
-        accepted = offered is not None and hmac.compare_digest(offered, self.token)
-        ack = {"event": "ack", "accepted": accepted, "op": "auth"}
+        ack = auth_ack(line, self.token)
+        accepted = ack["accepted"]
         if not accepted:
-            ack["reason"] = Rejection.UNAUTHORIZED
-            ack["message"] = "wrong token" if offered is not None else \
-                "this executive needs a token: send 'auth TOKEN' as the first line"
             print(f"executive run: refused {connection.peer} ({ack['message']})", file=sys.stderr)
             self._stop_reading(connection)
         with connection.lock:

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import asyncio
 import collections
-import hmac
 import itertools
 import json
 import socket
@@ -47,9 +46,9 @@ import numpy as np
 from aiohttp import WSMsgType, web
 
 from executive.behaviours.base import stage_label
-from executive.channels import LineReader, is_loopback, listening_socket, offered_token, parse_listen
+from executive.channels import LineReader, auth_ack, is_loopback, listening_socket, parse_listen
 from executive.defaults import DEFAULT_MAX_CLIENTS
-from executive.errors import Rejection, UserError
+from executive.errors import UserError
 from executive.events import encode
 from executive.instructions import MAX_LINE_LENGTH
 from executive.runner import Runner
@@ -342,13 +341,9 @@ class Console:
         self._welcome(page)
 
     def _authenticate(self, page: _Page, line: bytes) -> bool:
-        offered = offered_token(line)
-        accepted = offered is not None and hmac.compare_digest(offered, self.token)
-        ack = {"event": "ack", "accepted": accepted, "op": "auth"}
+        ack = auth_ack(line, self.token)
+        accepted = ack["accepted"]
         if not accepted:
-            ack["reason"] = Rejection.UNAUTHORIZED
-            ack["message"] = "wrong token" if offered is not None else \
-                "this executive needs a token: send 'auth TOKEN' as the first line"
             print(f"executive run: refused page {page.name} ({ack['message']})", file=sys.stderr)
         self._queue_text(page, encode(ack))
         if accepted:

@@ -1,5 +1,5 @@
-"""A plain (not editable) install runs the default cycle from any folder: trees, weights, the robot config and
-the default scene are package data.
+"""A plain (not editable) install runs the default cycle from any folder: trees, weights, the robot config,
+the default scene and the console's page are package data.
 
 The project is built into a wheel and installed without -e into a fresh virtual environment; its
 dependencies are lent from the test's own environment (so nothing is downloaded), and the command runs
@@ -47,6 +47,8 @@ def test_a_wheel_installed_elsewhere_runs_a_grasp_cycle_from_any_folder(tmp_path
     (result,) = [e for e in map(json.loads, done.stdout.splitlines()) if e["event"] == "result"]
     assert result["success"], result
     assert not list(elsewhere.iterdir())  # nothing written where it ran
+    page = site / "executive" / "console_page"
+    assert {p.name for p in page.iterdir()} == {"index.html", "console.js", "console.css"}  # the console, offline
     imported = subprocess.run([str(python), "-c", "import executive, perception; print(executive.__file__, perception.__file__)"],
                               cwd=elsewhere, capture_output=True, text=True, env=env, check=True).stdout.split()
     assert all(path.startswith(str(site)) for path in imported), imported
