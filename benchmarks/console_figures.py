@@ -7,6 +7,7 @@ in headless Debian chromium through Playwright, and:
 - latency: for every frame the page shows, the browser's ``Date.now()`` once the JPEG is decoded and drawn
   minus the capture time in the frame's header (the same machine's clock): idle previews over
   ``--idle-frames`` frames, and the cycle's perception frames over ``--cycles`` clicks, one on each object in turn;
+- the idle previews' median interval (capture to capture);
 - weight: the bytes of the page's HTML, JavaScript and CSS as served;
 - screenshot (``--screenshot``): the page while the first cycle's Pick stage runs, its overlays drawn.
 
@@ -70,7 +71,7 @@ def main() -> int:
                     args.screenshot.parent.mkdir(parents=True, exist_ok=True)
                     page.screenshot(path=str(args.screenshot))
                 page.wait_for_function(f"document.querySelectorAll('#results li').length >= {cycle + 1}")
-            shown = page.evaluate("consoleState.captures.map((c, i) => [c.source, consoleState.frameLatenciesMs[i]])")
+            shown = page.evaluate("consoleState.captures.map((c, i) => [c.source, consoleState.frameLatenciesMs[i], c.captured_ms])")
             results = page.locator("#results li").all_inner_texts()
             context.close()
     finally:
@@ -78,11 +79,14 @@ def main() -> int:
         process.wait(timeout=120)
 
     def figure(source: str) -> dict:
-        samples = [ms for kind, ms in shown if kind == source]
+        samples = [ms for kind, ms, _ in shown if kind == source]
         return {"median_ms": round(statistics.median(samples), 1), "p90_ms": round(float(np.percentile(samples, 90)), 1),
                 "n": len(samples)} if samples else {"n": 0}
 
+    idle_captures = [at for kind, _, at in shown if kind == "idle"]
+    idle_interval_ms = statistics.median(np.diff(idle_captures)) if len(idle_captures) > 1 else None
     print(json.dumps({"frame_to_screen": {"idle": figure("idle"), "perceive": figure("perceive")},
+                      "idle_interval_ms": idle_interval_ms,
                       "page_bytes": {**weight, "total": sum(weight.values())}, "results": results}, indent=1))
     return 0
 

@@ -11,6 +11,10 @@
 - ``tick_overhead_console``: the same with the operator console attached (executive.console) and one page
   connected and subscribed, reading every message: the post-tick status snapshot and the camera wrapper
   are in each tick.
+- ``idle_preview``: what the console's preview costs the runner's thread between ticks while idle (at
+  most every executive.console.IDLE_FRAME_PERIOD_S, never during a cycle), on the default scene:
+  ``moving`` renders anew after a physics step (as with --realtime), ``still`` is the render cache's copy
+  (the reproducible simulation's clock stands still while idle).
 - ``instruction_to_first_motion``: wall time from the accepted acknowledgement
   of a click on the default scene's first object to the first ``arm.execute``
   call (perception, target selection, correction and planning included), each
@@ -127,6 +131,26 @@ def _held_ticks(tree, stack: Stack, clock: list, ticks: int, held_stage: str) ->
     return {**_figure(samples), "nodes": sum(1 for _ in tree.root.iterate()), "held_at": held_stage}
 
 
+def idle_preview(renders: int = 20, camera_size: tuple[int, int] = (640, 480)) -> dict:
+    """Wall ms of one console preview image on the default scene, after a physics step and with none."""
+    from executive.console import idle_image_source
+
+    stack = build_sim_stack(SimOptions(scene=DEFAULT_SCENE, seed=DEFAULT_SEED, camera_size=camera_size),
+                            grasp_net=False, detector=False)
+    try:
+        preview = idle_image_source(stack)
+        moving, still = [], []
+        for _ in range(renders):
+            stack.robot.advance(1 / DEFAULT_TICK_HZ)
+            for samples in (moving, still):
+                start = time.perf_counter()
+                preview()
+                samples.append((time.perf_counter() - start) * 1000.0)
+    finally:
+        stack.close()
+    return {"moving": _figure(moving), "still": _figure(still), "camera": f"{camera_size[0]}x{camera_size[1]}"}
+
+
 def instruction_to_first_motion(weights: str | Path | None = None, runs: int = 3, scene: tuple = (DEFAULT_SCENE, DEFAULT_SEED),
                                 camera_size: tuple[int, int] = (640, 480), tick_hz: float = DEFAULT_TICK_HZ) -> dict:
     """Wall ms from the accepted ack of a click on object 0 of ``scene`` to the first arm.execute, per fresh run."""
@@ -173,5 +197,6 @@ def run(weights: str | Path | None = None, ticks: int = 2000, runs: int = 3, **o
     return {
         "tick_overhead": tick_overhead(ticks=ticks),
         "tick_overhead_console": tick_overhead(ticks=ticks, console=True),
+        "idle_preview": idle_preview(),
         "instruction_to_first_motion": instruction_to_first_motion(weights=weights, runs=runs, **options),
     }

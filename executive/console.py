@@ -149,7 +149,8 @@ class Console:
         self._pages: dict[str, _Page] = {}
         self.pages = 0  # read by the runner's thread: render previews only while someone watches
         self._recent: collections.deque[str] = collections.deque(maxlen=RECENT_EVENTS)
-        self._state_key = None
+        self._state_key = None  # the statuses, running instruction and queue after the last tick
+        self._state_posted = False
         self._state_text: str | None = None
         self._captured = None  # (rgb, stamp, source, captured_ms) of the newest frame, set by the runner's thread
         self._last_frame: bytes | None = None
@@ -169,7 +170,8 @@ class Console:
     # -- attaching to the runner (called on the runner's thread, before it runs) ----------------
     def start(self) -> "Console":
         self._thread.start()
-        self._running.wait(timeout=10)
+        if not self._running.wait(timeout=10):
+            raise RuntimeError("the console's server did not start within 10 s")
         robot = self.stack.robot
         self._camera = robot.camera
         robot.camera = PublishingCamera(robot.camera, self._publish_frame)
@@ -215,7 +217,9 @@ class Console:
         key = (tuple([node.status for node in self._nodes]), current, tuple(queue_.pending))
         if key != self._state_key:
             self._state_key = key
-            self._post(self._state_changed, key)
+            if not self._state_posted:  # ticks faster than the loop takes them: the pages get the newest state
+                self._state_posted = True
+                self._post(self._state_changed)
 
     def _remember(self, event: dict) -> None:
         self._post(self._recent.append, encode(event))
@@ -268,8 +272,9 @@ class Console:
                     page.frame = self._last_frame  # a page still busy with an older frame gets only the newest
                     page.wake.set()
 
-    def _state_changed(self, key) -> None:
-        statuses, current, pending = key
+    def _state_changed(self) -> None:
+        self._state_posted = False  # before reading the key: a change after this posts again
+        statuses, current, pending = self._state_key
         self._state_text = encode({
             "event": "state",
             "statuses": "".join(STATUS_LETTERS[status.name] for status in statuses),

@@ -99,6 +99,10 @@ def format_table(figures: dict) -> str:
         lines.append("-- executive")
         lines.append(f"{'tree overhead per tick':<38} {_cell(tick['tick_overhead'])}   target <= 0.3 ms")
         lines.append(f"{'  the same, console attached':<38} {_cell(tick['tick_overhead_console'])}   target <= 0.3 ms")
+        preview = tick["idle_preview"]
+        lines.append(f"{'console preview while idle, moving':<38} {_cell(preview['moving'])}   "
+                     f"between ticks, at most every 0.25 s, {preview['camera']}")
+        lines.append(f"{'console preview while idle, still':<38} {_cell(preview['still'])}")
         lines.append(f"{'instruction to first arm motion':<38} {_cell(tick['instruction_to_first_motion'])}")
     if "sim" in figures:
         lines.append("-- simulation")
