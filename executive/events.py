@@ -12,7 +12,8 @@ Kinds (field ``event``):
   ``stage`` (leaf name in the tree), ``kind``, ``duration_ms`` (wall clock),
   ``robot_s`` (robot clock), on failure its ``reason`` code and ``message``,
   and what the leaf reports for the result (CorrectPose and RawGrasp:
-  ``raw_grasp``, ``corrected_grasp``, ``correction``).
+  ``raw_grasp``, ``corrected_grasp``, ``correction``; SelectTarget: ``target``, the mask's
+  ``outline`` in pixels and, in category mode, the ``detection`` whose box prompted it, for the console).
 - ``connection`` (TCP only, never logged): the server refused or closed the connection, with ``reason``.
 - ``result``: one per accepted grasp instruction, assembled from the events above
   (executive.results): ``success``, ``reason``,
@@ -22,7 +23,7 @@ Kinds (field ``event``):
 
 Every event carries ``t``, the robot clock in seconds. The log goes to stdout
 or ``--events FILE``; acks and results also go back to the channel that sent
-the instruction, and TCP clients that sent ``subscribe`` get every event.
+the instruction, and TCP clients and console pages that sent ``subscribe`` get every event.
 """
 from __future__ import annotations
 

@@ -7,7 +7,7 @@ Grammar (one instruction per line, text or JSON with the same meaning):
     cancel [ID]          {"op": "cancel"} / {"op": "cancel", "id": 3}
     stop                 {"op": "stop"}
     status               {"op": "status"}
-    subscribe            {"op": "subscribe"}      (TCP clients: receive every event)
+    subscribe            {"op": "subscribe"}      (TCP clients, console pages: receive every event)
     quit                 {"op": "quit"}
 
 Every instruction gets exactly one acknowledgement (accepted with an id, or

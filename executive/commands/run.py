@@ -33,7 +33,7 @@ EPILOG = """instructions (one per line on stdin or a TCP connection; JSON forms 
   cancel [ID]      pre-empt the running cycle (the arm stops within one tick), or withdraw a queued one
   stop             halt the arm at once and withdraw the running and queued instructions
   status           what runs, what is queued, the robot clock
-  subscribe        (TCP) receive every event, not only your own acks and results
+  subscribe        (TCP, console) receive every event, not only your own acks and results
   quit             finish the running and queued cycles, then exit 0 (TCP: close this connection once
                    the results of its own instructions have been sent)
   auth TOKEN       (TCP, with --token-file) the first line of every connection

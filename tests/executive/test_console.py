@@ -152,6 +152,16 @@ def test_a_click_on_the_shown_image_grasps_there_with_its_overlay_and_a_second_p
     # The other page saw the first one's instruction, its ack and its result.
     watcher.locator("#results li.success").wait_for()
     assert f"click {u} {v}" in watcher.locator("#acks li.accepted", has_text="click").first.inner_text()
+
+    # The picker names the category; the detector's box is drawn once SelectTarget has used it.
+    page.select_option("#category", "banana")
+    page.click("#grasp")
+    page.locator("#acks li.accepted", has_text="grasp banana").wait_for()
+    page.wait_for_function("document.querySelectorAll('#results li').length === 2")
+    (named,) = run.of("ack", op="grasp")
+    selected = run.of("stage", stage="SelectTarget", id=named["id"])[-1]  # its end event
+    assert page.evaluate("consoleState.overlay.box") == selected["target"]["detection"]["box"]
+    assert overlay_pixels(page, (0xFF, 0xB3, 0x00)) > 20  # the detector's box, amber
     assert run.close() == 0
 
 
