@@ -40,6 +40,7 @@ import threading
 import time
 from pathlib import Path
 from typing import Callable
+from urllib.parse import urlsplit
 
 import cv2
 import numpy as np
@@ -79,12 +80,15 @@ class PublishingCamera:
         return getattr(self.camera, name)
 
 
-def idle_image_source(stack) -> Callable[[], np.ndarray | None]:
+def idle_image_source(stack) -> Callable[[], np.ndarray | None] | None:
     """What renders a preview while idle: the simulation's noise-free render (its cache makes a still scene
-    cost a copy), else the camera's own capture (a real camera only hands over its latest image)."""
+    cost a copy), else the camera's own capture (a real camera only hands over its latest image); None
+    without a camera."""
     if stack.sim is not None:
         return lambda: stack.sim.camera.render()[0]
     camera = stack.robot.camera
+    if camera is None:
+        return None
     return lambda: getattr(camera.capture(), "rgb", None)
 
 
@@ -132,7 +136,7 @@ class Console:
     """
 
     def __init__(self, runner: Runner, sock: socket.socket | None = None, token: bytes | None = None,
-                 max_clients: int = DEFAULT_MAX_CLIENTS, idle_image: Callable[[], np.ndarray | None] | None = None):
+                 max_clients: int = DEFAULT_MAX_CLIENTS):
         """``sock``: a listening socket (``listening_socket``, bound before anything is built, so a port in
         use is told at once); None: any free loopback port."""
         self.runner = runner
@@ -141,7 +145,7 @@ class Console:
         self.max_clients = max_clients
         self.sock = sock if sock is not None else listening_socket("127.0.0.1", 0, "--ui")
         self.address = self.sock.getsockname()[:2]
-        self._idle_image = idle_image
+        self._idle_image = idle_image_source(self.stack)
         self._nodes = [node for node, _ in tree_nodes(runner.tree.root)]
         self._layout = [{"name": stage_label(node.name), "kind": type(node).__name__, "depth": depth}
                         for node, depth in tree_nodes(runner.tree.root)]
@@ -235,7 +239,7 @@ class Console:
     async def _main(self) -> None:
         self._frame_ready = asyncio.Event()
         self._stopped = asyncio.Event()
-        app = web.Application()
+        app = web.Application(middlewares=[self._same_machine_only] if is_loopback(self.address[0]) else [])
         app.router.add_get("/socket", self._socket)
         for path, name in PAGE_FILES.items():
             app.router.add_get(path, self._page_file(name))
@@ -311,7 +315,19 @@ class Console:
         page.frame = self._last_frame
         page.wake.set()
 
+    @web.middleware
+    async def _same_machine_only(self, request: web.Request, handler):
+        """On loopback, a request must name a loopback host: a web site whose name was made to point at
+        127.0.0.1 (DNS rebinding) gets nothing from the browser that visits it."""
+        if not is_loopback((request.url.host or "").strip("[]")):
+            return web.Response(status=403, text="the console answers requests to a loopback address only")
+        return await handler(request)
+
     async def _socket(self, request: web.Request) -> web.StreamResponse:
+        # A browser lets any page it shows open a websocket anywhere; only the console's own page may drive the arm.
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc.lower() != request.host.lower():
+            return web.Response(status=403, text="only the console's own page may open its websocket")
         if len(self._pages) >= self.max_clients:
             return web.Response(status=503, text=f"the executive serves at most {self.max_clients} pages at once")
         websocket = web.WebSocketResponse(heartbeat=30.0, max_msg_size=16 * MAX_LINE_LENGTH)

@@ -164,9 +164,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         runner.setup()
         if console_socket is not None:
-            from executive.console import Console, idle_image_source
-            console = Console(runner, console_socket, token=token, max_clients=args.max_clients,
-                              idle_image=idle_image_source(stack)).start()
+            from executive.console import Console
+            console = Console(runner, console_socket, token=token, max_clients=args.max_clients).start()
             guard = "pages must give the token first" if token else "loopback only"
             print(f"executive run: console at {console.url} ({guard}; no TLS)", file=sys.stderr)
         if listen is not None:

@@ -1,6 +1,7 @@
 """The operator console (``executive run --ui``) in a real browser: Debian's chromium, headless, driven by
 Playwright's Python API (never a browser of Playwright's own), against the executive in a subprocess on the
-simulated arm; and the console's websocket under the token rule, in-process.
+simulated arm; and, in-process with an aiohttp client, the token rule, the refusal of other sites' pages,
+and previews that leave the seeded cycle untouched.
 
 The browser tests skip, saying why, only where /usr/bin/chromium is missing (.ci/run installs it).
 """
@@ -210,43 +211,111 @@ def test_a_ui_port_in_use_is_one_line_and_exit_2():
     assert f"--ui 127.0.0.1:{port}: cannot listen" in line and "another port" in line, line
 
 
-def page_session(url: str, first_line: str) -> list[dict]:
-    """A page's websocket that sends ``first_line`` then ``status``: the JSON messages it got until the status
-    ack, or until the console closed it. (Its own thread: Playwright's loop may be running in this one.)"""
-    got = []
+@pytest.fixture
+def serve_console(make_harness):
+    """serve_console(**console_options) -> (harness, console), the runner looping in a thread until the test ends."""
+    started = []
 
-    async def session() -> None:
-        async with aiohttp.ClientSession() as client, client.ws_connect(url) as websocket:
-            await websocket.send_str(first_line)
-            await websocket.send_str("status")
-            async for message in websocket:
-                if message.type == aiohttp.WSMsgType.TEXT:
-                    got.append(json.loads(message.data))
-                    if got[-1]["event"] == "ack" and got[-1].get("op") == "status":
-                        return
+    def start(**options):
+        h = make_harness()
+        console = Console(h.runner, **options).start()
+        loop = threading.Thread(target=h.runner.run, daemon=True)
+        loop.start()
+        started.append((h, console, loop))
+        return h, console
 
-    thread = threading.Thread(target=asyncio.run, args=(session(),))
-    thread.start()
-    thread.join(timeout=60)
-    return got
-
-
-def test_with_a_token_a_page_must_send_it_first(make_harness):
-    h = make_harness()
-    console = Console(h.runner, token=TOKEN.encode()).start()
-    loop = threading.Thread(target=h.runner.run, daemon=True)
-    loop.start()
-    try:
-        url = f"ws://127.0.0.1:{console.address[1]}/socket"
-        refused = page_session(url, "status")
-        assert refused[0]["event"] == "console" and refused[0]["auth_required"]
-        assert refused[1:] == [{"event": "ack", "accepted": False, "op": "auth", "reason": "unauthorized",
-                                "message": "this executive needs a token: send 'auth TOKEN' as the first line"}]
-        served = page_session(url, f"auth {TOKEN}")
-        assert served[1] == {"event": "ack", "accepted": True, "op": "auth"}
-        assert served[-1]["accepted"] and served[-1]["state"]["running"] is None
-    finally:
+    yield start
+    for h, console, loop in started:
         h.runner.interrupt(0)
         loop.join(timeout=30)
         console.close()
+        assert not loop.is_alive()
+
+
+def in_thread(coroutine):
+    """Run an aiohttp client coroutine to its end in its own thread (Playwright's loop may run in this one)."""
+    outcome = []
+    thread = threading.Thread(target=lambda: outcome.append(asyncio.run(coroutine)))
+    thread.start()
+    thread.join(timeout=180)
+    assert outcome, "the client did not finish within 180 s"
+    return outcome[0]
+
+
+async def page_session(url: str, first_line: str, until=lambda event: event.get("op") == "status") -> list[dict]:
+    """A page's websocket that sends ``first_line`` then ``status``: the JSON messages it got until one
+    satisfies ``until`` (the status ack), or until the console closed it; binary frames are counted under
+    ``frames`` in the first message."""
+    got, frames = [], 0
+    async with aiohttp.ClientSession() as client, client.ws_connect(url) as websocket:
+        await websocket.send_str(first_line)
+        await websocket.send_str("status")
+        async for message in websocket:
+            if message.type == aiohttp.WSMsgType.BINARY:
+                frames += 1
+            elif message.type == aiohttp.WSMsgType.TEXT:
+                got.append(json.loads(message.data))
+                if until(got[-1]):
+                    break
+    return [{**got[0], "frames": frames}, *got[1:]]
+
+
+def test_with_a_token_a_page_must_send_it_first(serve_console):
+    h, console = serve_console(token=TOKEN.encode())
+    url = f"ws://127.0.0.1:{console.address[1]}/socket"
+    refused = in_thread(page_session(url, "status"))
+    assert refused[0]["event"] == "console" and refused[0]["auth_required"]
+    assert refused[1:] == [{"event": "ack", "accepted": False, "op": "auth", "reason": "unauthorized",
+                            "message": "this executive needs a token: send 'auth TOKEN' as the first line"}]
+    served = in_thread(page_session(url, f"auth {TOKEN}"))
+    assert served[1] == {"event": "ack", "accepted": True, "op": "auth"}
+    assert served[-1]["accepted"] and served[-1]["state"]["running"] is None
     assert not any(TOKEN in json.dumps(event) for event in h.events)  # the token never reaches the event log
+
+
+def test_another_site_in_the_browser_cannot_drive_the_arm(serve_console):
+    h, console = serve_console()
+    port = console.address[1]
+
+    async def attempts() -> list[int]:
+        async with aiohttp.ClientSession() as client:
+            statuses = []
+            try:  # a page of another site opening the console's websocket
+                await client.ws_connect(f"ws://127.0.0.1:{port}/socket", origin="http://elsewhere.example")
+            except aiohttp.WSServerHandshakeError as refused:
+                statuses.append(refused.status)
+            # a site whose name was pointed at 127.0.0.1 (DNS rebinding): its requests name its own host
+            async with client.get(f"http://127.0.0.1:{port}/", headers={"Host": f"rebound.example:{port}"}) as page:
+                statuses.append(page.status)
+            async with client.get(f"http://127.0.0.1:{port}/") as page:
+                statuses.append(page.status)
+            return statuses
+
+    assert in_thread(attempts()) == [403, 403, 200]
+    assert not h.of("ack")  # nothing reached the runner
+
+
+def test_previews_between_ticks_neither_step_the_physics_nor_draw_the_cameras_noise(serve_console):
+    """What a watched cycle perceives is what an unwatched one would: the idle previews leave the simulation's
+    clock and the seeded depth noise of the cycle's own frames as they were; the cycle then runs from the page."""
+    h, console = serve_console()
+    camera = h.sim.camera
+    noise_before, steps_before = json.dumps(camera._rng.bit_generator.state), h.sim.world.steps
+    click = h.click_on(0)  # pybullet on this thread while no page is open: the runner's thread leaves it alone then
+
+    async def watch_then_click() -> tuple[int, dict, dict]:
+        frames, untouched = 0, None
+        async with aiohttp.ClientSession() as client, client.ws_connect(f"ws://127.0.0.1:{console.address[1]}/socket") as websocket:
+            await websocket.send_str("subscribe")
+            async for message in websocket:
+                if message.type == aiohttp.WSMsgType.BINARY:
+                    frames += 1
+                    if frames == 3:  # three previews rendered between ticks, before any cycle
+                        untouched = {"noise": json.dumps(camera._rng.bit_generator.state), "steps": h.sim.world.steps}
+                        await websocket.send_str(click)
+                elif json.loads(message.data)["event"] == "result":
+                    return frames, untouched, json.loads(message.data)
+
+    frames, untouched, result = in_thread(watch_then_click())
+    assert untouched == {"noise": noise_before, "steps": steps_before}
+    assert frames >= 4 and result["success"], result  # the previews, then the cycle's own perception frame
