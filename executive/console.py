@@ -146,9 +146,10 @@ class Console:
         self.sock = sock if sock is not None else listening_socket("127.0.0.1", 0, "--ui")
         self.address = self.sock.getsockname()[:2]
         self._idle_image = idle_image_source(self.stack)
-        self._nodes = [node for node, _ in tree_nodes(runner.tree.root)]
+        walked = tree_nodes(runner.tree.root)
+        self._nodes = [node for node, _ in walked]
         self._layout = [{"name": stage_label(node.name), "kind": type(node).__name__, "depth": depth}
-                        for node, depth in tree_nodes(runner.tree.root)]
+                        for node, depth in walked]
         self._ids = itertools.count(1)
         self._pages: dict[str, _Page] = {}
         self.pages = 0  # read by the runner's thread: render previews only while someone watches
@@ -226,7 +227,8 @@ class Console:
                 self._post(self._state_changed)
 
     def _remember(self, event: dict) -> None:
-        self._post(self._recent.append, encode(event))
+        # An event is never changed once emitted: JSON is made on the console's thread, not in the tick.
+        self._post(lambda: self._recent.append(encode(event)))
 
     # -- the console's thread -----------------------------------------------------------------
     def _serve(self) -> None:
@@ -357,7 +359,7 @@ class Console:
 
     def _register(self, page: _Page) -> None:
         page.registered = True
-        self.runner.connect(page.name, lambda event: self._post(self._queue_text, page, encode(event)),
+        self.runner.connect(page.name, lambda event: self._post(lambda: self._queue_text(page, encode(event))),
                             lambda: self._post(self._close_when_sent, page))
         self._welcome(page)
 

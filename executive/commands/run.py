@@ -77,7 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a shared secret (one line, at least 16 characters) every TCP client and console page must send "
                              "first as `auth TOKEN`; required to --listen or --ui on an address other than loopback")
     parser.add_argument("--max-clients", type=arguments.integer(1, 256), default=DEFAULT_MAX_CLIENTS,
-                        help=f"TCP clients served at once; more are refused (default: {DEFAULT_MAX_CLIENTS})")
+                        help=f"TCP clients served at once, and console pages apart from them; more are refused "
+                             f"(default: {DEFAULT_MAX_CLIENTS})")
     parser.add_argument("--idle-timeout", type=arguments.number(1.0, 86400.0), default=DEFAULT_IDLE_TIMEOUT_S,
                         metavar="S", help="close a TCP client that sends and receives nothing for S seconds "
                                           f"(default: {DEFAULT_IDLE_TIMEOUT_S:g})")

@@ -44,6 +44,7 @@ function onEvent(event) {
     case "state": return showState(event);
     case "ack": return showAck(event);
     case "cycle": return startCycle(event);
+    case "attempt": return showAttempt(event);
     case "stage": return showStage(event);
     case "result": return showResult(event);
   }
@@ -182,6 +183,11 @@ function showStage(stage) {
   showTimeline();
 }
 
+function showAttempt(attempt) {
+  if (attempt.attempt > 1) state.stages.push({ stage: `attempt ${attempt.attempt}`, status: "attempt" });
+  showTimeline();
+}
+
 function showGrasps(event) {
   state.overlay.raw = event.raw_grasp && event.raw_grasp.pixels;
   state.overlay.corrected = event.corrected_grasp && event.corrected_grasp.pixels;
@@ -193,6 +199,10 @@ function showTimeline() {
   $("timeline").tBodies[0].replaceChildren(...state.stages.map((s) => {
     const row = document.createElement("tr");
     row.dataset.status = s.status;
+    if (s.status === "attempt") {
+      row.innerHTML = `<th colspan="3">${escape(s.stage)}</th>`;
+      return row;
+    }
     const duration = s.ms === undefined ? "running" : `${s.ms.toFixed(0)} ms (robot ${s.robot_s.toFixed(2)} s)`;
     row.innerHTML = `<td>${escape(s.stage)}</td><td>${escape(duration)}${s.reason ? ` <span class="failure">${escape(s.reason)}</span>` : ""}</td>` +
       `<td class="bar"><span style="width:${((s.ms || 0) / longest * 100).toFixed(1)}%"></span></td>`;
