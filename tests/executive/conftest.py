@@ -5,6 +5,7 @@ shipped weights come later); tests that need it skip when it is absent.
 """
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -123,3 +124,25 @@ def make_harness(grasp_net):
     yield make
     for stack in made:
         stack.close()
+
+
+@pytest.fixture
+def serving(make_harness):
+    """serving(open_channel) -> (harness, channel): ``open_channel(runner)`` starts a channel (the TCP server,
+    the console) on a fresh harness, whose runner then loops in a thread until the test ends."""
+    started = []
+
+    def start(open_channel):
+        h = make_harness()
+        channel = open_channel(h.runner)
+        loop = threading.Thread(target=h.runner.run, daemon=True)
+        loop.start()
+        started.append((h, channel, loop))
+        return h, channel
+
+    yield start
+    for h, channel, loop in started:
+        h.runner.interrupt(0)
+        loop.join(timeout=30)
+        channel.close()
+        assert not loop.is_alive()

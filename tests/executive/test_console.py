@@ -212,24 +212,9 @@ def test_a_ui_port_in_use_is_one_line_and_exit_2():
 
 
 @pytest.fixture
-def serve_console(make_harness):
+def serve_console(serving):
     """serve_console(**console_options) -> (harness, console), the runner looping in a thread until the test ends."""
-    started = []
-
-    def start(**options):
-        h = make_harness()
-        console = Console(h.runner, **options).start()
-        loop = threading.Thread(target=h.runner.run, daemon=True)
-        loop.start()
-        started.append((h, console, loop))
-        return h, console
-
-    yield start
-    for h, console, loop in started:
-        h.runner.interrupt(0)
-        loop.join(timeout=30)
-        console.close()
-        assert not loop.is_alive()
+    return lambda **options: serving(lambda runner: Console(runner, **options).start())
 
 
 def in_thread(coroutine):

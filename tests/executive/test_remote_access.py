@@ -43,24 +43,9 @@ class Client:
 
 
 @pytest.fixture
-def serve(make_harness):
+def serve(serving):
     """serve(**server_options) -> (harness, server), the runner looping in a thread until the test ends."""
-    started = []
-
-    def start(**options):
-        h = make_harness()
-        server = TcpServer(h.runner, "127.0.0.1", 0, **options).start()
-        loop = threading.Thread(target=h.runner.run, daemon=True)
-        loop.start()
-        started.append((h, server, loop))
-        return h, server
-
-    yield start
-    for h, server, loop in started:
-        h.runner.interrupt(0)
-        loop.join(timeout=30)
-        server.close()
-        assert not loop.is_alive()
+    return lambda **options: serving(lambda runner: TcpServer(runner, "127.0.0.1", 0, **options).start())
 
 
 def wait_for(condition, timeout: float = 10.0) -> bool:
