@@ -111,8 +111,8 @@ def start_stdin_reader(runner: Runner, fd: int | None = None) -> threading.Threa
     return thread
 
 
-def parse_listen(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` or ``PORT`` (loopback) -> (host, port); UserError on a bad value."""
+def parse_listen(text: str, option: str = "--listen") -> tuple[str, int]:
+    """``HOST:PORT`` or ``PORT`` (loopback) -> (host, port); UserError, naming ``option``, on a bad value."""
     host, sep, port = text.rpartition(":")
     if not sep:
         host, port = "127.0.0.1", text
@@ -120,9 +120,9 @@ def parse_listen(text: str) -> tuple[str, int]:
     try:
         number = int(port)
     except ValueError:
-        raise UserError(f"--listen {text!r}: expected HOST:PORT (e.g. 127.0.0.1:7000)") from None
+        raise UserError(f"{option} {text!r}: expected [HOST:]PORT (e.g. 127.0.0.1:7000 or 7000)") from None
     if not 0 <= number <= 65535:
-        raise UserError(f"--listen {text!r}: port must be 0..65535")
+        raise UserError(f"{option} {text!r}: port must be 0..65535")
     return host or "127.0.0.1", number
 
 
@@ -134,6 +134,15 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False  # a host name: it may resolve to any interface
+
+
+def listening_socket(host: str, port: int, option: str) -> socket.socket:
+    """A socket listening on (host, port); UserError, naming ``option``, when it cannot be had (a port in use)."""
+    try:
+        return socket.create_server((host, port), family=socket.AF_INET6 if ":" in host else socket.AF_INET)
+    except (OSError, OverflowError) as exc:
+        raise UserError(f"{option} {host}:{port}: cannot listen ({getattr(exc, 'strerror', None) or exc}); "
+                        f"name another port, or {option} {host}:0 for any free one") from None
 
 
 def read_token_file(path: Path) -> bytes:
@@ -161,6 +170,15 @@ def _offered_token(line: bytes) -> bytes | None:
         return None
     words = text.split()
     return words[1] if len(words) == 2 and words[0].lower() == b"auth" else None
+
+
+def auth_ack(line: bytes, token: bytes) -> dict:
+    """The answer to a client's first line when a token is needed: accepted, or refused with its reason."""
+    offered = _offered_token(line)
+    if offered is not None and hmac.compare_digest(offered, token):
+        return {"event": "ack", "accepted": True, "op": "auth"}
+    message = "wrong token" if offered is not None else "this executive needs a token: send 'auth TOKEN' as the first line"
+    return {"event": "ack", "accepted": False, "op": "auth", "reason": Rejection.UNAUTHORIZED, "message": message}
 
 
 class _Connection:
@@ -194,10 +212,7 @@ class TcpServer:
         self.token = token
         self.max_clients = max_clients
         self.idle_timeout_s = idle_timeout_s
-        try:
-            self.sock = socket.create_server((host, port), family=socket.AF_INET6 if ":" in host else socket.AF_INET)
-        except (OSError, OverflowError) as exc:
-            raise UserError(f"--listen {host}:{port}: cannot listen ({getattr(exc, 'strerror', None) or exc})") from None
+        self.sock = listening_socket(host, port, "--listen")
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()[:2]
         self._ids = itertools.count(1)
@@ -336,13 +351,9 @@ class TcpServer:
             self.runner.submit_lines(lines, connection.name)
 
     def _authenticate(self, connection: _Connection, line: bytes) -> bool:
-        offered = _offered_token(line)
-        accepted = offered is not None and hmac.compare_digest(offered, self.token)
-        ack = {"event": "ack", "accepted": accepted, "op": "auth"}
+        ack = auth_ack(line, self.token)
+        accepted = ack["accepted"]
         if not accepted:
-            ack["reason"] = Rejection.UNAUTHORIZED
-            ack["message"] = "wrong token" if offered is not None else \
-                "this executive needs a token: send 'auth TOKEN' as the first line"
             print(f"executive run: refused {connection.peer} ({ack['message']})", file=sys.stderr)
             self._stop_reading(connection)
         with connection.lock:
