@@ -10,9 +10,10 @@ median thread CPU time (OpenCV runs on one thread here, so that figure holds all
 shared, loaded machine the wall clock runs above it).
 
 The default seeds (2000...) are held out: the tests use seeds below 100; tuning used 200-214,
-1000-1039 and 3000-3039.
+1000-1039 and 3000-3039. ``--world randomised`` shows each scene in the randomised world of its seed
+(random colours and textures, table, light, camera pose, stereo depth faults).
 
-    /work/venv/bin/python benchmarks/eval_segmentation.py [--seeds 2000-2019] [--json out.json]
+    .venv/bin/python benchmarks/eval_segmentation.py [--seeds 2000-2019] [--world randomised] [--json out.json]
 """
 from __future__ import annotations
 
@@ -52,10 +53,12 @@ def prompts_for(ids: np.ndarray, obj_id: int, rng: np.random.Generator):
     return {"point": point, "box": box}
 
 
-def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None, repeats: int = 3) -> dict:
+def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None, repeats: int = 3,
+             world: str = "plain") -> dict:
     """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures
     (PerceptionError, counted as IoU 0), scenes rendered (seeds without a stable arrangement are skipped)."""
     from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim.randomised import WorldVariation
 
     segmenter = segmenter or Segmenter()
     results = {}
@@ -68,7 +71,8 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
         for seed in seeds:
             rng = np.random.default_rng(seed)
             try:
-                with SimWorkcell(scene=scene, seed=seed, depth_noise=True) as cell:
+                variation = WorldVariation.draw(seed) if world == "randomised" else None
+                with SimWorkcell(scene=scene, seed=seed, depth_noise=True, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     ids = cell.segmentation()
                     object_ids = [o.id for o in cell.objects]
@@ -122,12 +126,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="2000-2019", help="held-out scene seeds: 'first-last' or 'a,b,c'")
     parser.add_argument("--scenes", nargs="+", default=list(SCENES), choices=SCENES)
     parser.add_argument("--repeats", type=int, default=3, help="timed runs per prompt")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+                        help="randomised: every scene in the randomised world of its seed (hardware/sim/randomised.py)")
     parser.add_argument("--json", help="also write the figures to this file")
     args = parser.parse_args(argv)
     # One OpenCV thread: the thread CPU time then covers all the work, and a shared machine's load
     # (which inflates wall-clock times) shows as the gap between the two.
     cv2.setNumThreads(1)
-    results = evaluate(parse_seeds(args.seeds), args.scenes, repeats=args.repeats)
+    results = evaluate(parse_seeds(args.seeds), args.scenes, repeats=args.repeats, world=args.world)
     header = f"{'scene':<10} {'prompt':<6} {'mean IoU':>8} {'min IoU':>8} {'median ms':>10} {'p90 ms':>8} {'cpu ms':>7}"
     print(header + f" {'prompts':>8} {'failed':>7} {'scenes':>7}")
     for key, r in results.items():
