@@ -1,28 +1,17 @@
 """benchmarks/render_cornell_layout.py: a set that evaluate-grasps reads as Cornell, seen by a Kinect-like camera."""
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from perception.training.datasets import open_dataset
-
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks/render_cornell_layout.py"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("render_cornell_layout", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.benchmarks import load_script
 
 
 def test_rendered_images_read_as_cornell_with_their_target_rectangles_at_the_kinect_scale(tmp_path):
     from perception.preprocess import table_pixels_per_metre
 
-    script = _script()
+    script = load_script("render_cornell_layout")
     assert script.render_set(tmp_path, images=2, seed=3, rectangles=4, log=lambda line: None) == 2
     dataset = open_dataset(f"cornell:{tmp_path}")
     assert len(dataset) == 2

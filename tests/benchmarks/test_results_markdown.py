@@ -1,22 +1,12 @@
 """benchmarks/results_markdown.py: runs of parts of the table render as one table, a trial given twice is refused."""
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import asdict
-from pathlib import Path
 
 import pytest
 
 from executive.evaluation import TrialResult, TrialSpec
-
-SCRIPT = Path(__file__).resolve().parents[2] / "benchmarks/results_markdown.py"
-
-
-def _script():
-    spec = importlib.util.spec_from_file_location("results_markdown", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+from tests.benchmarks import load_script
 
 
 def _run(correction: bool, successes: list[bool]) -> dict:
@@ -30,7 +20,7 @@ def _run(correction: bool, successes: list[bool]) -> dict:
 
 
 def test_a_corrected_only_and_a_raw_only_run_render_as_one_table_with_both_columns():
-    module = _script()
+    module = load_script("results_markdown")
     merged = module.merge([_run(True, [True, True, False, True]), _run(False, [False, True, False, False])])
     row = merged["table"]["stacked"]["category"]["rows"][0]
     assert row["corrected"] == {"trials": 4, "successes": 3, "percent": 75.0}
@@ -42,6 +32,6 @@ def test_a_corrected_only_and_a_raw_only_run_render_as_one_table_with_both_colum
 
 
 def test_a_trial_in_two_results_files_is_refused():
-    module = _script()
+    module = load_script("results_markdown")
     with pytest.raises(SystemExit, match="more than one results file"):
         module.merge([_run(True, [True]), _run(True, [False])])
