@@ -291,12 +291,15 @@ def _box_iou(a, b) -> float:
     return inter / union if union > 0 else 0.0
 
 
-def run_trials(specs, workers: int, weights=None, detector_weights=None, tree_file=None, raw_tree_file=None,
-               progress=None) -> list[TrialResult]:
-    """Run every trial (in ``workers`` processes); results in spec order, identical for any ``workers``.
+def run_trials(specs, workers: int | None, weights=None, detector_weights=None, tree_file=None, raw_tree_file=None,
+               progress=None, ray_address: str | None = None) -> list[TrialResult]:
+    """Run every trial (in ``workers`` processes, or on Ray); results in spec order, identical either way.
 
     Corrected trials run ``tree_file`` (default trees/grasp_cycle.xml), raw ones ``raw_tree_file``
     (default trees/grasp_cycle_no_correction.xml, the same cycle without the correction stage).
+    With ``ray_address`` (see ``executive.cluster.connected``) the trials run on ``workers`` Ray actors
+    (default: one per CPU of the cluster; ``local`` starts a cluster of ``workers`` CPUs) and ``progress``
+    sees them in the order they finish.
     """
     from executive.tree_loading import TREE_FILE, packaged_tree
 
@@ -306,19 +309,29 @@ def run_trials(specs, workers: int, weights=None, detector_weights=None, tree_fi
     results: list[TrialResult] = []
     if not specs:
         return results
-    if workers <= 1:
+
+    def finished(result: TrialResult) -> None:
+        results.append(result)
+        if progress:
+            progress(len(results), len(specs), result)
+
+    if ray_address is not None:
+        from executive.cluster import connected, run_on_actors
+
+        # A Ray worker's current folder is not the driver's: it gets every path whole.
+        absolute = tuple(None if path is None else Path(path).resolve() for path in init_args)
+        with connected(ray_address, workers) as ray:
+            run_on_actors(ray, specs, workers, absolute, finished)
+        return sorted(results, key=lambda r: r.spec.index)
+    if (workers or 1) <= 1:
         _init_worker(*init_args)
         for spec in specs:
-            results.append(run_trial(spec))
-            if progress:
-                progress(len(results), len(specs), results[-1])
+            finished(run_trial(spec))
         return results
     with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=_init_worker,
                              initargs=init_args) as pool:
         for result in pool.map(run_trial, specs):
-            results.append(result)
-            if progress:
-                progress(len(results), len(specs), result)
+            finished(result)
     return results
 
 

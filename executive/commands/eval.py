@@ -52,7 +52,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     which.add_argument("--only-corrected", action="store_true",
                        help="run only the corrected grasps (raw trials never run the correction stage, so an "
                             "earlier run's raw results stay valid after a change to it)")
-    parser.add_argument("--workers", type=arguments.threads, default=1, help="parallel worker processes (default: 1)")
+    parser.add_argument("--workers", type=arguments.threads,
+                        help="parallel worker processes (default: 1); with --ray, Ray actors (default: one per CPU "
+                             "of the cluster; with --ray local, also the local cluster's CPUs)")
+    parser.add_argument("--ray", metavar="ADDRESS",
+                        help="run the trials on Ray (pip install -e '.[cluster]'): local starts a cluster in this "
+                             "process, auto connects to the running one (RAY_ADDRESS or `ray start` on this machine), "
+                             "HOST:PORT or ray://HOST:10001 to another; the journal and results stay in --out here "
+                             "(docs/cluster.md)")
     parser.add_argument("--weights", type=Path, help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", type=Path, help="detector weights (default: the shipped ones)")
     parser.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder (default: eval_out)")
@@ -80,6 +87,10 @@ def run(args: argparse.Namespace) -> int:
         path = getattr(args, option)
         if path is not None and not path.is_file():
             raise UserError(f"--{option.replace('_', '-')} {path}: no such file")
+    if args.ray:
+        from executive.cluster import import_ray
+
+        import_ray()  # before the journal is touched: without Ray the run ends here, saying how to install it
     corrections = (False,) if args.no_correction else (True,) if args.only_corrected else (True, False)
     specs = trial_specs(args.scenes, args.modes, categories, args.trials, args.seed, corrections, args.world)
     # Every finished trial goes to the journal at once: an evaluation of hours keeps what it measured when
@@ -116,14 +127,16 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.time()
     todo = [spec for spec in specs if spec not in kept]
-    new = run_trials(todo, args.workers, args.weights, args.detector_weights, args.tree, args.raw_tree,
-                     progress=progress)
+    workers = args.workers if args.ray else args.workers or 1
+    new = run_trials(todo, workers, args.weights, args.detector_weights, args.tree, args.raw_tree,
+                     progress=progress, ray_address=args.ray)
     results = sorted([*kept.values(), *new], key=lambda r: r.spec.index)
     table = summarise(results)
     meta = {
         "command": " ".join(["executive"] + sys.argv[1:]),
         "scenes": list(args.scenes), "modes": list(args.modes), "categories": list(categories),
-        "trials": args.trials, "seed": args.seed, "world": args.world, "objects": args.objects, "workers": args.workers,
+        "trials": args.trials, "seed": args.seed, "world": args.world, "objects": args.objects, "workers": workers,
+        "ray": args.ray,
         "corrections": list(corrections),
         "resumed_trials": len(kept),
         "wall_s": round(time.time() - started, 1), "date": time.strftime("%Y-%m-%d"),

@@ -1,0 +1,97 @@
+"""Scale-out on Ray: an evaluation's trials on a pool of actors, on this machine or across a cluster.
+
+Ray is an optional extra (``pip install -e '.[cluster]'``); nothing imports it unless ``--ray`` is given.
+Each actor loads the networks and checks the trees once, as a process pool's worker initialiser does
+(``executive.evaluation._init_worker``), then runs trials one at a time: a trial is a pure function of its
+spec, so an actor on another machine gives the result a local process would. Results come back to the
+driver as they finish, so the driver's journal and progress bar see them in the same callback as a
+process pool's. An actor that dies (its process killed, its node lost) is restarted by Ray, on another
+node if need be, and the trial it was running runs again there.
+"""
+from __future__ import annotations
+
+import os
+from contextlib import contextmanager
+
+from executive.errors import UserError
+
+INSTALL_HINT = "pip install -e '.[cluster]'"
+LOCAL, RUNNING = "local", "auto"  # start a cluster in this process; connect to the one RAY_ADDRESS or `ray start` names
+ACTOR_RESTARTS = 3  # per actor: a node lost now and then must not end an evaluation of hours
+TRIAL_RETRIES = 3  # per trial, on a restarted actor
+
+
+def import_ray():
+    """Ray, or the one line that says how to install it (exit 2 through the CLI's UserError path)."""
+    try:
+        import ray
+    except ImportError:
+        raise UserError(f"--ray needs Ray, which is not installed: {INSTALL_HINT}") from None
+    return ray
+
+
+@contextmanager
+def connected(address: str, cpus: int | None = None):
+    """Ray connected to ``address`` (``local``, ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT``) for the block.
+
+    ``cpus`` sizes a local cluster only; a running cluster has the CPUs its ``ray start`` gave it.
+    """
+    # Ray reads these when it starts its processes: the project never reaches the network on its own.
+    os.environ["RAY_USAGE_STATS_ENABLED"] = "0"
+    ray = import_ray()
+    options = {"num_cpus": cpus, "include_dashboard": False} if address == LOCAL else {}
+    try:
+        # Workers' output would break the progress bar's line; it stays in the session's log folder.
+        ray.init(address=address, log_to_driver=False, **options)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        raise UserError(f"--ray {address}: cannot connect ({' '.join(str(exc).split())[:200]})") from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+class TrialWorker:
+    """A Ray actor's body: the networks and trees loaded once, then one trial per call."""
+
+    def __init__(self, *init_args):
+        from executive.evaluation import _init_worker
+
+        _init_worker(*init_args)
+
+    def run(self, spec):
+        from executive.evaluation import run_trial
+
+        return run_trial(spec)
+
+
+def run_on_actors(ray, specs, actors: int | None, init_args, on_result) -> None:
+    """Run ``specs`` on ``actors`` actors (default: one per CPU of the cluster), ``on_result`` as each finishes.
+
+    Trials go to the actors one at a time, so a fast actor takes more of them and every CPU stays busy to
+    the end. An actor that stays dead after its restarts gives its trial back to the others.
+    """
+    worker = ray.remote(num_cpus=1, max_restarts=ACTOR_RESTARTS, max_task_retries=TRIAL_RETRIES)(TrialWorker)
+    count = min(len(specs), actors or max(1, int(ray.cluster_resources().get("CPU", 1))))
+    todo = list(reversed(specs))
+    running: dict = {}  # the trial's ObjectRef: (its actor, its spec)
+
+    def hand_out(actor) -> None:
+        if todo:
+            spec = todo.pop()
+            running[actor.run.remote(spec)] = (actor, spec)
+
+    for _ in range(count):
+        hand_out(worker.remote(*init_args))
+    while running:
+        (ready,), _ = ray.wait(list(running), num_returns=1)
+        actor, spec = running.pop(ready)
+        try:
+            result = ray.get(ready)
+        except ray.exceptions.RayActorError:
+            todo.append(spec)
+            if not running:
+                raise UserError(f"every Ray worker died; {len(todo)} trial(s) not run: run again with --resume") from None
+            continue
+        on_result(result)
+        hand_out(actor)
