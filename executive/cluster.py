@@ -1,4 +1,5 @@
-"""Scale-out on Ray: an evaluation's trials on a pool of actors, on this machine or across a cluster.
+"""Scale-out on Ray: an evaluation's trials on a pool of actors, and a data set's shards as tasks, on this
+machine or across a cluster.
 
 Ray is an optional extra (``pip install -e '.[cluster]'``); nothing imports it unless ``--ray`` is given.
 Each actor loads the networks and checks the trees once, as a process pool's worker initialiser does
@@ -6,7 +7,8 @@ Each actor loads the networks and checks the trees once, as a process pool's wor
 spec, so an actor on another machine gives the result a local process would. Results come back to the
 driver as they finish, so the driver's journal and progress bar see them in the same callback as a
 process pool's. An actor that dies (its process killed, its node lost) is restarted by Ray, on another
-node if need be, and the trial it was running runs again there.
+node if need be, and the trial it was running runs again there. A data generator's shards are tasks
+that write into one folder (shared by every node), each rerun from what is on disk if its worker dies.
 """
 from __future__ import annotations
 
@@ -51,6 +53,11 @@ def connected(address: str, cpus: int | None = None):
         ray.shutdown()
 
 
+def cluster_cpus(ray) -> int:
+    """The CPUs of the cluster Ray is connected to: one actor or shard task each."""
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
 class TrialWorker:
     """A Ray actor's body: the networks and trees loaded once, then one trial per call."""
 
@@ -72,7 +79,7 @@ def run_on_actors(ray, specs, actors: int | None, init_args, on_result) -> None:
     the end. An actor that stays dead after its restarts gives its trial back to the others.
     """
     worker = ray.remote(num_cpus=1, max_restarts=ACTOR_RESTARTS, max_task_retries=TRIAL_RETRIES)(TrialWorker)
-    count = min(len(specs), actors or max(1, int(ray.cluster_resources().get("CPU", 1))))
+    count = min(len(specs), actors or cluster_cpus(ray))
     todo = list(reversed(specs))
     running: dict = {}  # the trial's ObjectRef: (its actor, its spec)
 
@@ -95,3 +102,17 @@ def run_on_actors(ray, specs, actors: int | None, init_args, on_result) -> None:
             continue
         on_result(result)
         hand_out(actor)
+
+
+def run_shards(ray, generate, shards: int, on_done, *args) -> None:
+    """``generate(*args, shard=(i, shards))`` for every shard as a Ray task, ``on_done(count)`` as each ends.
+
+    The generators keep what is on disk and write the same files in any split, so a retried shard (its
+    worker died) and the single merging pass that follows, as after ``--shard`` runs, redo nothing.
+    """
+    task = ray.remote(num_cpus=1, max_retries=TRIAL_RETRIES)(generate)
+    running = [task.remote(*args, shard=(i, shards)) for i in range(shards)]
+    while running:
+        ready, running = ray.wait(running, num_returns=1)
+        ray.get(ready)
+        on_done(shards - len(running))

@@ -47,6 +47,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="first render N labelled images into --data (75%% train, 10%% val, 15%% held-out-object test)")
     parser.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
                         help="with --generate: render only shard I of N (run N processes, then once without --shard)")
+    parser.add_argument("--ray", metavar="ADDRESS",
+                        help="with --generate: render one shard per CPU of a Ray cluster (local, auto, HOST:PORT or "
+                             "ray://HOST:10001; --data must be a folder every node shares), then merge here "
+                             "(pip install -e '.[cluster]'; docs/cluster.md)")
     parser.add_argument("--trials", type=arguments.integer(0, 10**6), default=0, metavar="N",
                         help="check N sampled labels by simulated pick trials (recorded in the manifest)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the data and of training (default 0)")
@@ -79,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None and not args.trials:
         raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
+    if args.ray and (args.generate is None or args.shard != (0, 1)):
+        raise UserError("--ray renders the shards of --generate N itself: give --generate, and no --shard")
     try:
         if args.generate is not None:
             if args.generate < 10:
@@ -86,6 +92,15 @@ def run(args: argparse.Namespace) -> int:
             n_val = max(1, round(SPLIT_SHARES[1] * args.generate))
             n_test = max(1, round(SPLIT_SHARES[2] * args.generate))
             params = GeneratorParams(n_train=args.generate - n_val - n_test, n_val=n_val, n_test=n_test, seed=args.seed)
+            if args.ray:
+                from executive.cluster import cluster_cpus, connected, run_shards
+
+                with connected(args.ray) as ray:
+                    shards = cluster_cpus(ray)
+                    bar = Progress(shards, "shards")
+                    # A worker's current folder is not ours: it gets the folder whole.
+                    run_shards(ray, generate_dataset, shards, bar.update, args.data.resolve(), params)
+                # What follows is the merging pass of --shard runs: it finds every image on disk.
             bar = Progress(args.generate if args.shard[1] == 1 else args.generate // args.shard[1], "generate")
             result = generate_dataset(args.data, params, progress=lambda done, total: bar.update(done // args.shard[1]),
                                       shard=args.shard)

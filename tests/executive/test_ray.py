@@ -1,6 +1,6 @@
-"""executive eval --ray: the same trials give the same results on a local Ray cluster as in the process pool,
---resume runs only the missing ones there too, a killed worker's trial runs again, and without Ray the
-command says how to install it."""
+"""--ray on a local cluster: eval's trials give the process pool's results trial for trial, --resume runs only
+the missing ones there too, a killed worker's trial runs again, without Ray the command says how to install
+it; a data set's shards as Ray tasks, then merged, are the files one process writes."""
 from __future__ import annotations
 
 import json
@@ -118,3 +118,30 @@ def test_without_ray_the_command_says_how_to_install_it_and_touches_nothing(tmp_
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert "pip install -e '.[cluster]'" in line
     assert not out.exists()
+
+
+def test_data_shards_as_ray_tasks_then_the_merging_pass_write_what_one_process_writes(tmp_path):
+    pytest.importorskip("ray")
+    from executive.cluster import connected, run_shards
+    from perception.training.grasp_data import GeneratorParams, generate_dataset
+
+    params = GeneratorParams(n_train=1, n_val=0, n_test=1, seed=3)
+    alone = generate_dataset(tmp_path / "alone", params, log=lambda line: None)
+    finished = []
+    with connected("local", cpus=2) as ray:
+        run_shards(ray, generate_dataset, 2, finished.append, tmp_path / "sharded", params)
+    assert finished == [1, 2]
+    merged = generate_dataset(tmp_path / "sharded", params, log=lambda line: None)
+    assert merged["counts"] == alone["counts"]
+    labels = sorted(p.relative_to(tmp_path / "alone") for p in (tmp_path / "alone").rglob("*_grasps.txt"))
+    assert len(labels) == 2
+    for name in labels:
+        assert (tmp_path / "sharded" / name).read_text() == (tmp_path / "alone" / name).read_text()
+
+
+def test_train_grasp_net_ray_needs_generate_and_no_shard(tmp_path, capsys):
+    from executive.cli import main
+
+    assert main(["train-grasp-net", "--data", str(tmp_path), "--generate", "10", "--shard", "0/2", "--ray", "local"]) == 2
+    assert main(["train-grasp-net", "--data", str(tmp_path), "--out", str(tmp_path / "w.pt"), "--ray", "local"]) == 2
+    assert capsys.readouterr().err.count("--ray renders the shards of --generate N itself") == 2
