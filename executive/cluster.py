@@ -73,13 +73,16 @@ class TrialWorker:
 
 
 def run_on_actors(ray, specs, actors: int | None, init_args, on_result) -> None:
-    """Run ``specs`` on ``actors`` actors (default: one per CPU of the cluster), ``on_result`` as each finishes.
+    """Run ``specs`` on ``actors`` actors (at most, and by default, one per CPU of the cluster), ``on_result`` as
+    each finishes.
 
     Trials go to the actors one at a time, so a fast actor takes more of them and every CPU stays busy to
     the end. An actor that stays dead after its restarts gives its trial back to the others.
     """
     worker = ray.remote(num_cpus=1, max_restarts=ACTOR_RESTARTS, max_task_retries=TRIAL_RETRIES)(TrialWorker)
-    count = min(len(specs), actors or cluster_cpus(ray))
+    # No more actors than the cluster has CPUs: a trial handed to an actor that never gets a CPU would wait forever.
+    cpus = cluster_cpus(ray)
+    count = min(len(specs), actors or cpus, cpus)
     todo = list(reversed(specs))
     running: dict = {}  # the trial's ObjectRef: (its actor, its spec)
 
