@@ -129,7 +129,7 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             name = f"images/{i:05d}.png"
             cv2.imwrite(str(folder / name), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
             entry = {
-                "index": i, "file": name, "scene": scene, "seed": scene_seed,
+                "index": i, "file": name, "scene": scene, "seed": scene_seed, "camera_size": [w, h],
                 "boxes": [[b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy] for b in boxes], "labels": labels,
             }
             out.write(json.dumps(entry) + "\n")
@@ -138,6 +138,7 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             if (i + 1) % 25 == 0:
                 log(f"rendered {i + 1}/{config.n_images} images")
     entries = [done[i] for i in range(config.n_images)]
+    w, h = entries[0].get("camera_size", (640, 480))  # folders rendered before camera_size was recorded: the default
     instances = np.bincount([k for e in entries for k in e["labels"]], minlength=len(CATEGORIES))
     index = {
         "format": DATA_FORMAT,

@@ -33,3 +33,11 @@ def test_a_randomised_world_set_shows_other_colours_from_another_camera(tmp_path
         image_a = cv2.imread(str(tmp_path / "plain" / a["file"]))
         image_b = cv2.imread(str(tmp_path / "rw" / b["file"]))
         assert np.abs(image_a.astype(int) - image_b.astype(int)).mean() > 10
+
+
+def test_a_folder_whose_images_are_all_rendered_is_indexed_again_without_rendering(tmp_path):
+    config = RenderConfig(n_images=2, seed=7, scenes=("single",))
+    first = render_dataset(tmp_path, config, log=lambda s: None)
+    (tmp_path / "dataset.json").unlink()
+    again = render_dataset(tmp_path, config, log=lambda s: None)
+    assert again["images"] == first["images"] and again["generator"]["camera_size"] == [640, 480]
