@@ -54,6 +54,10 @@ def grow(
     parts = scene.parts
     growth = Growth(parts, label)
     merge_parts(parts, growth, [label], p)
+    while found := printed_parts(parts, growth, p):
+        for b in found:
+            growth.add(b)
+        merge_parts(parts, growth, found, p)
     if box_parts is not None:
         mates = np.flatnonzero(box_parts & like_parts(parts, growth, p.merge_drop, p.merge_rise, p))
         for b in mates:
@@ -124,6 +128,27 @@ def merge_parts(parts: Parts, growth: Growth, frontier: list[int], params: Segme
                 continue  # climbing a wall (or a speck): the side of something standing on the object
             growth.add(b)
             frontier.append(b)
+
+
+def printed_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> list[int]:
+    """Neighbouring parts of another colour that run mostly along the object, on its surface: its stripes,
+    spots and labels.
+
+    A part joins when at least ``print_share`` of its outline borders the object and that border has no
+    depth step: a print lies on the object's surface and is surrounded by it, while another object touching
+    this one shares a small part of its outline, or stands on it behind a step.
+    """
+    p = params
+    shared: dict[int, list[float]] = {}
+    for a in np.flatnonzero(growth.member):
+        for b, (count, _, continuity) in parts.neighbours(int(a)).items():
+            if not growth.member[b]:
+                border = shared.setdefault(b, [0.0, 0.0])
+                border[0] += count
+                border[1] += count * continuity
+    return [b for b, (count, continuous) in shared.items()
+            if count >= p.print_share * parts.outline[b] and continuous >= p.print_continuity * count
+            and parts.steep[b] <= p.wall_fraction]  # a wall seen from above is the side walls' rule's
 
 
 def joins(parts: Parts, growth: Growth, b: int, params: SegmentationParams) -> bool:

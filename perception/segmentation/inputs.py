@@ -67,6 +67,8 @@ class SegmentationParams:
     merge_drop: float = 0.018  # m a large flat part may lie below it (more: the object underneath)
     merge_flat_area: int = 40  # working px: parts this large are surfaces, smaller ones walls and specks
     wall_fraction: float = 0.5  # share of steep pixels that makes a large part a wall
+    print_share: float = 0.4  # of a part's outline along the object: a print on it (stripe, spot, label), joined
+    print_continuity: float = 0.8  # boundary fraction without a step between the object and such a print
     occluder_height: float = 0.008  # m above the object: something standing on it; height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2  # searches for pieces beyond occluders (each may reveal more occluders)

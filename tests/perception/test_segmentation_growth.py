@@ -60,3 +60,20 @@ def test_a_box_prompt_joins_parts_of_the_objects_colour_and_height_inside_the_bo
     in_box[[first, second]] = True
     growth = grow(scene, first, (25, 15), PARAMS, box_parts=in_box)
     assert growth.member[second]
+
+
+def test_the_stripes_and_spots_of_a_printed_object_join_it_a_neighbour_of_its_height_does_not():
+    heights, rgb = empty_table()
+    heights[20:100, 20:100] = 0.03
+    for k, c0 in enumerate(range(20, 100, 8)):  # stripes 4 working px wide, across the object
+        rgb[20:100, c0 : c0 + 8] = RED if k % 2 == 0 else BLUE
+    rgb[40:48, 30:34] = (240, 240, 60)  # a yellow spot on a stripe
+    heights[20:100, 100:124], rgb[20:100, 100:124] = 0.03, (40, 180, 60)  # a green box of the same height, touching
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    stripes = {int(labels[30, j]) for j in range(12, 50, 4)}
+    spot, neighbour = int(labels[22, 16]), int(labels[30, 56])
+    assert len(stripes) == 10 and spot not in stripes and neighbour not in stripes
+    members = _members(scene, (30, 12))
+    assert stripes <= members and spot in members
+    assert neighbour not in members
