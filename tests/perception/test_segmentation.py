@@ -206,8 +206,11 @@ def test_fitted_plane_when_the_camera_pose_is_unknown(touching):
 def test_clear_object_scores_higher_than_a_ragged_one(touching):
     frame, ids = touching
     good = segment(frame, box_of(ids, 1))
-    ragged_rgb = frame.rgb.copy()
+    ragged_rgb, ragged_depth = frame.rgb.copy(), frame.depth.copy()
     rng = np.random.default_rng(5)
-    ragged_rgb[ids == 1] = rng.integers(0, 255, (np.count_nonzero(ids == 1), 3), dtype=np.uint8)  # no colour coherence
-    ragged = segment(RGBDFrame(ragged_rgb, frame.depth, frame.K, frame.T_base_camera, 0.0), box_of(ids, 1))
+    n = np.count_nonzero(ids == 1)
+    # No coherence in colour or surface (colour alone no longer suffices: the print rule joins a print's pieces).
+    ragged_rgb[ids == 1] = rng.integers(0, 255, (n, 3), dtype=np.uint8)
+    ragged_depth[ids == 1] += rng.uniform(-0.015, 0.015, n).astype(np.float32)
+    ragged = segment(RGBDFrame(ragged_rgb, ragged_depth, frame.K, frame.T_base_camera, 0.0), box_of(ids, 1))
     assert good.score > ragged.score
