@@ -49,3 +49,24 @@ count = integer(1, 10**9)  # trials, epochs, images: at least one
 threads = integer(1, 256)
 image_side = integer(16, 4096)  # pixels of a rendered image side
 learning_rate = number(0.0, 10.0, low_inclusive=False)
+
+
+def shard(text: str) -> tuple[int, int]:
+    """An argparse type: ``I/N``, shard I of N (0 <= I < N) of a data generator."""
+    try:
+        i, n = (int(x) for x in text.split("/"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected I/N (e.g. 0/2), got {text!r}") from None
+    if not 0 <= i < n:
+        raise argparse.ArgumentTypeError(f"shard {text}: need 0 <= I < N")
+    return i, n
+
+
+def add_sharding(parser: argparse.ArgumentParser) -> None:
+    """``--shard I/N`` and ``--ray ADDRESS`` of a data generator's ``--generate N``."""
+    parser.add_argument("--shard", type=shard, default=(0, 1), metavar="I/N",
+                        help="with --generate: render only shard I of N (run N processes, then once without --shard)")
+    parser.add_argument("--ray", metavar="ADDRESS",
+                        help="with --generate: render one shard per CPU of a Ray cluster (local, auto, HOST:PORT or "
+                             "ray://HOST:10001; --data must be a folder every node shares), then merge here "
+                             "(pip install -e '.[cluster]'; docs/cluster.md)")

@@ -40,6 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
                         help="with --generate: plain, or every image in its own randomised world (colours, textures, "
                              "table, light, camera pose: hardware/sim/randomised.py) (default plain)")
+    arguments.add_sharding(parser)
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the rendered data set and of training (default 0)")
@@ -61,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None:
         raise UserError("nothing to do: give --generate N to render a data set and/or --out FILE to train")
+    if args.ray and (args.generate is None or args.shard != (0, 1)):
+        raise UserError("--ray renders the shards of --generate N itself: give --generate, and no --shard")
     if args.generate is not None:
         if args.generate < 10:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
@@ -68,8 +71,16 @@ def run(args: argparse.Namespace) -> int:
             raise UserError("--generate renders into one --data folder; give one")
         config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category,
                               world=args.world)
-        render_dataset(args.data[0], config, command=_command_line())
-    if args.out is None:
+        if args.ray:
+            from executive.cluster import cluster_cpus, connected, run_shards
+
+            with connected(args.ray) as ray:
+                shards = cluster_cpus(ray)
+                run_shards(ray, render_dataset, shards, lambda done: print(f"shards done: {done}/{shards}"),
+                           args.data[0].resolve(), config)
+            # What follows is the indexing pass of --shard runs: it finds every image on disk.
+        render_dataset(args.data[0], config, command=_command_line(), shard=args.shard)
+    if args.out is None or args.shard != (0, 1):
         return 0
 
     out = Path(args.out)

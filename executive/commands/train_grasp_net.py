@@ -28,16 +28,6 @@ DEFAULT_REFERENCE = REPO_ROOT.parent / "shared" / "models" / "grconvnet3-cornell
 SPLIT_SHARES = (0.75, 0.10, 0.15)  # train, val (image split), test (held-out objects)
 
 
-def _shard(text: str) -> tuple[int, int]:
-    try:
-        i, n = (int(x) for x in text.split("/"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected I/N (e.g. 0/2), got {text!r}") from None
-    if not 0 <= i < n:
-        raise argparse.ArgumentTypeError(f"shard {text}: need 0 <= I < N")
-    return i, n
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", type=Path, required=True, help="data folder (train/, val/, test/, manifest.json); keep it outside git")
     parser.add_argument("--out", type=Path, help="weights file to train (metadata goes beside it as .json)")
@@ -45,12 +35,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the training checkpoint in --run-dir")
     parser.add_argument("--generate", type=arguments.count, metavar="N",
                         help="first render N labelled images into --data (75%% train, 10%% val, 15%% held-out-object test)")
-    parser.add_argument("--shard", type=_shard, default=(0, 1), metavar="I/N",
-                        help="with --generate: render only shard I of N (run N processes, then once without --shard)")
-    parser.add_argument("--ray", metavar="ADDRESS",
-                        help="with --generate: render one shard per CPU of a Ray cluster (local, auto, HOST:PORT or "
-                             "ray://HOST:10001; --data must be a folder every node shares), then merge here "
-                             "(pip install -e '.[cluster]'; docs/cluster.md)")
+    arguments.add_sharding(parser)
     parser.add_argument("--trials", type=arguments.integer(0, 10**6), default=0, metavar="N",
                         help="check N sampled labels by simulated pick trials (recorded in the manifest)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="seed of the data and of training (default 0)")

@@ -99,25 +99,28 @@ def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> d
 
 
 def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), log: Callable[[str], None] = print,
-                   command: str | None = None) -> dict:
+                   command: str | None = None, shard: tuple[int, int] = (0, 1)) -> dict | None:
     """Render ``config.n_images`` scenes into ``folder``; resumes if the folder already holds some of them.
 
     ``command`` (the command line that asked for it) is recorded in the index for the weights' metadata.
+    ``shard=(i, n)`` renders only images i, i + n, ... and writes no index (returns None): run the n shards
+    side by side (processes, Ray tasks), then once without a shard, which finds their images and writes it.
+    Each shard keeps its own journal (``partial.I-of-N.jsonl``), so shards never write into one file.
     """
     from hardware.sim import SimWorkcell  # pybullet only when rendering
 
     folder = Path(folder)
     (folder / "images").mkdir(parents=True, exist_ok=True)
-    partial = folder / "partial.jsonl"
+    journal = folder / ("partial.jsonl" if shard[1] == 1 else f"partial.{shard[0]}-of-{shard[1]}.jsonl")
     done = {}
-    if partial.is_file():
+    for partial in sorted(folder.glob("partial*.jsonl")):
         for line in partial.read_text().splitlines():
             entry = json.loads(line)
             if (folder / entry["file"]).is_file():
                 done[entry["index"]] = entry
-    with open(partial, "a") as out:
+    with open(journal, "a") as out:
         for i in range(config.n_images):
-            if i in done:
+            if i in done or i % shard[1] != shard[0]:
                 continue
             scene = config.scenes[i % len(config.scenes)]
             category = CATEGORIES[i % len(CATEGORIES)] if config.per_category else None
@@ -137,6 +140,8 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             done[i] = entry
             if (i + 1) % 25 == 0:
                 log(f"rendered {i + 1}/{config.n_images} images")
+    if shard[1] > 1:
+        return None
     entries = [done[i] for i in range(config.n_images)]
     w, h = entries[0].get("camera_size", (640, 480))  # folders rendered before camera_size was recorded: the default
     instances = np.bincount([k for e in entries for k in e["labels"]], minlength=len(CATEGORIES))

@@ -145,3 +145,27 @@ def test_train_grasp_net_ray_needs_generate_and_no_shard(tmp_path, capsys):
     assert main(["train-grasp-net", "--data", str(tmp_path), "--generate", "10", "--shard", "0/2", "--ray", "local"]) == 2
     assert main(["train-grasp-net", "--data", str(tmp_path), "--out", str(tmp_path / "w.pt"), "--ray", "local"]) == 2
     assert capsys.readouterr().err.count("--ray renders the shards of --generate N itself") == 2
+
+
+def test_detector_data_shards_as_ray_tasks_then_the_indexing_pass_give_the_index_one_process_writes(tmp_path):
+    pytest.importorskip("ray")
+    from executive.cluster import connected, run_shards
+    from perception.training.detector_data import RenderConfig, render_dataset
+
+    config = RenderConfig(n_images=3, seed=5, scenes=("single",))
+    alone = render_dataset(tmp_path / "alone", config, log=lambda line: None)
+    with connected("local", cpus=2) as ray:
+        run_shards(ray, render_dataset, 2, lambda done: None, tmp_path / "sharded", config)
+    assert not (tmp_path / "sharded" / "dataset.json").exists()  # shards leave the index to the last pass
+    assert sorted(p.name for p in (tmp_path / "sharded").glob("partial*.jsonl")) == ["partial.0-of-2.jsonl",
+                                                                                   "partial.1-of-2.jsonl"]
+    indexed = render_dataset(tmp_path / "sharded", config, log=lambda line: None)
+    assert indexed["images"] == alone["images"] and indexed["splits"] == alone["splits"]
+
+
+def test_train_detector_ray_needs_generate_and_no_shard(tmp_path, capsys):
+    from executive.cli import main
+
+    assert main(["train-detector", "--data", str(tmp_path), "--generate", "10", "--shard", "0/2", "--ray", "local"]) == 2
+    assert main(["train-detector", "--data", str(tmp_path), "--out", str(tmp_path / "w.pt"), "--ray", "local"]) == 2
+    assert capsys.readouterr().err.count("--ray renders the shards of --generate N itself") == 2
