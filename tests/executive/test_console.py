@@ -285,22 +285,28 @@ def test_previews_between_ticks_neither_step_the_physics_nor_draw_the_cameras_no
     clock and the seeded depth noise of the cycle's own frames as they were; the cycle then runs from the page."""
     h, console = serve_console()
     camera = h.sim.camera
-    noise_before, steps_before = json.dumps(camera._rng.bit_generator.state), h.sim.world.steps
     click = h.click_on(0)  # pybullet on this thread while no page is open: the runner's thread leaves it alone then
 
-    async def watch_then_click() -> tuple[int, dict, dict]:
-        frames, untouched = 0, None
+    def simulation_state() -> dict:
+        return {"noise": json.dumps(camera._rng.bit_generator.state), "steps": h.sim.world.steps}
+
+    async def watch_then_click() -> tuple[int, dict, dict, dict]:
+        frames, first, untouched = 0, None, None
         async with aiohttp.ClientSession() as client, client.ws_connect(f"ws://127.0.0.1:{console.address[1]}/socket") as websocket:
             await websocket.send_str("subscribe")
             async for message in websocket:
                 if message.type == aiohttp.WSMsgType.BINARY:
                     frames += 1
-                    if frames == 3:  # three previews rendered between ticks, before any cycle
-                        untouched = {"noise": json.dumps(camera._rng.bit_generator.state), "steps": h.sim.world.steps}
+                    # From the first preview on (the runner's setup in its thread, which steps the world, is over):
+                    # two more previews rendered between ticks, before any cycle.
+                    if frames == 1:
+                        first = simulation_state()
+                    if frames == 3:
+                        untouched = simulation_state()
                         await websocket.send_str(click)
                 elif json.loads(message.data)["event"] == "result":
-                    return frames, untouched, json.loads(message.data)
+                    return frames, first, untouched, json.loads(message.data)
 
-    frames, untouched, result = in_thread(watch_then_click())
-    assert untouched == {"noise": noise_before, "steps": steps_before}
+    frames, first, untouched, result = in_thread(watch_then_click())
+    assert untouched == first
     assert frames >= 4 and result["success"], result  # the previews, then the cycle's own perception frame
