@@ -17,7 +17,7 @@ most ``--rectangles`` of its labels are kept (seeded), about as many as a Cornel
 whose target gets no label (a flat object the fingers cannot reach under) moves on to the next one.
 No pybullet_data model but ``random_urdfs`` is used (those are kept for independent checks).
 
-    .venv/bin/python benchmarks/render_cornell_layout.py --out /tmp/cornell_sim [--images 45] [--seed 0]
+    .venv/bin/python benchmarks/render_cornell_layout.py --out /tmp/cornell_sim [--images 45] [--seed 0] [--ray local]
 """
 from __future__ import annotations
 
@@ -66,29 +66,35 @@ def render_image(kind: str, seed: int, rectangles: int) -> tuple[np.ndarray, np.
     return frame.rgb, frame.depth, rects
 
 
-def render_set(out: Path, images: int, seed: int, rectangles: int, log=print) -> int:
+def render_set(out: Path, images: int, seed: int, rectangles: int, log=print, shard: tuple[int, int] = (0, 1)) -> int:
+    """Write ``images`` images (image w shows ``KINDS[w % len(KINDS)]``); returns how many this call wrote.
+
+    A kind's images depend only on its own seeds, so ``shard=(i, n)`` (the kinds k with k % n == i) writes
+    exactly the files one process would: n shards side by side (``--ray``) write the whole set.
+    """
     out.mkdir(parents=True, exist_ok=True)
-    written, tried = 0, [0] * len(KINDS)
-    while written < images:
-        k = written % len(KINDS)
-        kind = KINDS[k]
-        scene_seed = seed * 1_000_003 + k * SEED_STRIDE + tried[k]
-        tried[k] += 1
-        try:
-            result = render_image(kind, scene_seed, rectangles)
-        except SceneError:
-            continue
-        if result is None:
-            if tried[k] > 20 * (written // len(KINDS) + 1):
-                raise SystemExit(f"{kind}: no labelled target in {tried[k]} seeds; leave it out")
-            continue
-        rgb, depth, rects = result
-        stem = out / f"pcd{written:04d}"
-        cv2.imwrite(f"{stem}r.png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-        cv2.imwrite(f"{stem}d.tiff", depth.astype(np.float32))
-        Path(f"{stem}cpos.txt").write_text("".join(f"{u:.2f} {v:.2f}\n" for r in rects for u, v in r.points))
-        written += 1
-        log(f"{written}/{images}: {kind} seed {scene_seed}, {len(rects)} rectangles")
+    written = 0
+    for k in range(shard[0], len(KINDS), shard[1]):
+        kind, tried = KINDS[k], 0
+        for w in range(k, images, len(KINDS)):
+            while True:
+                scene_seed = seed * 1_000_003 + k * SEED_STRIDE + tried
+                tried += 1
+                try:
+                    result = render_image(kind, scene_seed, rectangles)
+                except SceneError:
+                    continue
+                if result is not None:
+                    break
+                if tried > 20 * (w // len(KINDS) + 1):
+                    raise SystemExit(f"{kind}: no labelled target in {tried} seeds; leave it out")
+            rgb, depth, rects = result
+            stem = out / f"pcd{w:04d}"
+            cv2.imwrite(f"{stem}r.png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+            cv2.imwrite(f"{stem}d.tiff", depth.astype(np.float32))
+            Path(f"{stem}cpos.txt").write_text("".join(f"{u:.2f} {v:.2f}\n" for r in rects for u, v in r.points))
+            written += 1
+            log(f"image {w}: {kind} seed {scene_seed}, {len(rects)} rectangles")
     return written
 
 
@@ -98,8 +104,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--images", type=int, default=45)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--rectangles", type=int, default=8, help="labels kept per image (default 8)")
+    parser.add_argument("--ray", metavar="ADDRESS", help="render the kinds as tasks on a Ray cluster (docs/cluster.md); "
+                                                         "--out must be a folder every node shares")
     args = parser.parse_args(argv)
-    render_set(args.out, args.images, args.seed, args.rectangles)
+    if args.ray:
+        from executive.cluster import cluster_cpus, connected, run_shards
+
+        with connected(args.ray) as ray:
+            shards = min(cluster_cpus(ray), len(KINDS))
+            run_shards(ray, render_set, shards, lambda done: print(f"shards done: {done}/{shards}"),
+                       args.out.resolve(), args.images, args.seed, args.rectangles)
+    else:
+        render_set(args.out, args.images, args.seed, args.rectangles)
     return 0
 
 
