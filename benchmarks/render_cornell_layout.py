@@ -31,6 +31,7 @@ import numpy as np
 
 from hardware.errors import SceneError
 from hardware.sim import FAMILIES, build_scene_spec
+from hardware.sim.randomised import CameraPose
 from perception.metric import GraspRectangle
 from perception.training.grasp_data import LabelParams, label_frame, render_scene
 
@@ -39,20 +40,20 @@ KINECT_FOCAL_PX, HEIGHT_M, IMAGE_HEIGHT_PX = 525.0, 0.6, 480
 SEED_STRIDE = 10_000  # seeds of one kind: seed * 1_000_003 + kind * SEED_STRIDE + k
 
 
-def camera_pose() -> dict:
+def kinect_pose() -> CameraPose:
     """The Kinect-like camera: straight down from HEIGHT_M above the workcell camera's target."""
     from hardware.robot_description import load_description
 
     cfg = load_description().config["camera"]
     x, y, z = (float(v) for v in cfg["look_at"])
     fov = math.degrees(2 * math.atan(IMAGE_HEIGHT_PX / 2 / KINECT_FOCAL_PX))
-    return dict(position=(x, y, z + HEIGHT_M), look_at=(x, y, z), up=tuple(cfg["up"]), vertical_fov_deg=fov)
+    return CameraPose(position=(x, y, z + HEIGHT_M), look_at=(x, y, z), up=tuple(cfg["up"]), vertical_fov_deg=fov)
 
 
-def render_image(kind: str, seed: int, rectangles: int) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]] | None:
+def render_image(kind: str, seed: int, rectangles: int, camera: CameraPose) -> tuple[np.ndarray, np.ndarray, list[GraspRectangle]] | None:
     """(rgb, depth, rectangles of the target) of one scene, or None when its target gets no label."""
     spec = build_scene_spec("single", seed, category=kind)
-    frame, segmentation, objects, lowest = render_scene(spec, seed, camera_pose=camera_pose())
+    frame, segmentation, objects, lowest = render_scene(spec, seed, pose=camera)
     target = spec.target if spec.target is not None else 0
     rng = np.random.default_rng([seed, 5])
     _, labels = label_frame(frame, segmentation, objects[target : target + 1], lowest[target : target + 1], [True],
@@ -73,7 +74,7 @@ def render_set(out: Path, images: int, seed: int, rectangles: int, log=print, sh
     exactly the files one process would: n shards side by side (``--ray``) write the whole set.
     """
     out.mkdir(parents=True, exist_ok=True)
-    written = 0
+    camera, written = kinect_pose(), 0
     for k in range(shard[0], len(KINDS), shard[1]):
         kind, tried = KINDS[k], 0
         for w in range(k, images, len(KINDS)):
@@ -81,7 +82,7 @@ def render_set(out: Path, images: int, seed: int, rectangles: int, log=print, sh
                 scene_seed = seed * 1_000_003 + k * SEED_STRIDE + tried
                 tried += 1
                 try:
-                    result = render_image(kind, scene_seed, rectangles)
+                    result = render_image(kind, scene_seed, rectangles, camera)
                 except SceneError:
                     continue
                 if result is not None:
@@ -108,12 +109,10 @@ def main(argv: list[str] | None = None) -> int:
                                                          "--out must be a folder every node shares")
     args = parser.parse_args(argv)
     if args.ray:
-        from executive.cluster import cluster_cpus, connected, run_shards
+        from executive.cluster import render_shards
 
-        with connected(args.ray) as ray:
-            shards = min(cluster_cpus(ray), len(KINDS))
-            run_shards(ray, render_set, shards, lambda done: print(f"shards done: {done}/{shards}"),
-                       args.out.resolve(), args.images, args.seed, args.rectangles)
+        render_shards(args.ray, render_set, args.out.resolve(), args.images, args.seed, args.rectangles,
+                      most=len(KINDS))
     else:
         render_set(args.out, args.images, args.seed, args.rectangles)
     return 0

@@ -70,3 +70,11 @@ def add_sharding(parser: argparse.ArgumentParser) -> None:
                         help="with --generate: render one shard per CPU of a Ray cluster (local, auto, HOST:PORT or "
                              "ray://HOST:10001; --data must be a folder every node shares), then merge here "
                              "(pip install -e '.[cluster]'; docs/cluster.md)")
+
+
+def check_sharding(args: argparse.Namespace) -> None:
+    """``--ray`` renders the shards itself: it needs ``--generate`` and refuses ``--shard``."""
+    from executive.errors import UserError
+
+    if args.ray and (args.generate is None or args.shard != (0, 1)):
+        raise UserError("--ray renders the shards of --generate N itself: give --generate, and no --shard")

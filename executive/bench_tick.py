@@ -33,7 +33,7 @@ import numpy as np
 from py_trees.common import Status
 
 from executive.behaviours import REGISTRY
-from executive.behaviours.base import StageBehaviour
+from executive.behaviours.base import StageBehaviour, stage_label
 from executive.events import EventLog
 from executive.instructions import InstructionQueue, Request
 from executive.defaults import DEFAULT_SCENE, DEFAULT_SEED, DEFAULT_TICK_HZ
@@ -91,7 +91,7 @@ def tick_overhead(ticks: int = 2000, held_stage: str = "Pick", tree_file: Path =
                   home=np.zeros(6), instructions=InstructionQueue(), events=EventLog())
     tree.setup(stack=stack)
     for node in tree.root.iterate():
-        if node.name.rsplit(".", 1)[-1] == held_stage:
+        if stage_label(node.name) == held_stage:
             node.update = lambda: Status.RUNNING
     attached = None
     if console:
@@ -120,7 +120,7 @@ def _held_ticks(tree, stack: Stack, clock: list, ticks: int, held_stage: str) ->
     for _ in range(5):  # run into the held stage
         tree.tick()
     tip = tree.root.tip()
-    if tip is None or tip.name.rsplit(".", 1)[-1] != held_stage:
+    if tip is None or stage_label(tip.name) != held_stage:
         raise RuntimeError(f"the tree did not reach {held_stage!r} (tip: {tip.name if tip else None})")
     samples = []
     for _ in range(ticks):

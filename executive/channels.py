@@ -136,6 +136,16 @@ def is_loopback(host: str) -> bool:
         return False  # a host name: it may resolve to any interface
 
 
+def guarded_address(text: str, option: str, token: bytes | None, asks: str, verb: str) -> tuple[str, int]:
+    """(host, port) of ``option``'s ``[HOST:]PORT``; UserError when it is malformed, or off loopback without a token
+    (``asks``: how a client gives the token; ``verb``: what the option does, "listen" or "serve")."""
+    host, port = parse_listen(text, option)
+    if token is None and not is_loopback(host):
+        raise UserError(f"{option} {text} lets other machines drive the arm: give a shared secret with --token-file "
+                        f"FILE ({asks}), or {verb} on 127.0.0.1 and tunnel (ssh -L PORT:127.0.0.1:PORT)")
+    return host, port
+
+
 def listening_socket(host: str, port: int, option: str) -> socket.socket:
     """A socket listening on (host, port); UserError, naming ``option``, when it cannot be had (a port in use)."""
     try:

@@ -119,3 +119,13 @@ def run_shards(ray, generate, shards: int, on_done, *args) -> None:
         ready, running = ray.wait(running, num_returns=1)
         ray.get(ready)
         on_done(shards - len(running))
+
+
+def render_shards(address: str, generate, *args, make_progress=None, most: int | None = None) -> None:
+    """``generate(*args, shard=(i, n))`` as Ray tasks on the cluster at ``address``, one shard per CPU (at most
+    ``most``); ``make_progress(n)`` gives the callback told how many shards are done (default: a line each).
+    The caller's unsharded pass then finds every image on disk and merges them, as after ``--shard`` runs."""
+    with connected(address) as ray:
+        shards = min(cluster_cpus(ray), most or cluster_cpus(ray))
+        on_done = make_progress(shards) if make_progress else lambda done: print(f"shards done: {done}/{shards}")
+        run_shards(ray, generate, shards, on_done, *args)

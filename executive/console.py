@@ -47,9 +47,8 @@ import numpy as np
 from aiohttp import WSMsgType, web
 
 from executive.behaviours.base import stage_label
-from executive.channels import LineReader, auth_ack, is_loopback, listening_socket, parse_listen
+from executive.channels import LineReader, auth_ack, guarded_address, is_loopback, listening_socket
 from executive.defaults import DEFAULT_MAX_CLIENTS
-from executive.errors import UserError
 from executive.events import encode
 from executive.instructions import MAX_LINE_LENGTH
 from executive.runner import Runner
@@ -154,6 +153,7 @@ class Console:
         self._pages: dict[str, _Page] = {}
         self.pages = 0  # read by the runner's thread: render previews only while someone watches
         self._recent: collections.deque[str] = collections.deque(maxlen=RECENT_EVENTS)
+        self._last_event, self._last_text = None, ""  # the console thread's one-event JSON cache (_text)
         self._state_key = None  # the statuses, running instruction and queue after the last tick
         self._state_posted = False
         self._state_text: str | None = None
@@ -228,9 +228,15 @@ class Console:
 
     def _remember(self, event: dict) -> None:
         # An event is never changed once emitted: JSON is made on the console's thread, not in the tick.
-        self._post(lambda: self._recent.append(encode(event)))
+        self._post(lambda: self._recent.append(self._text(event)))
 
     # -- the console's thread -----------------------------------------------------------------
+    def _text(self, event: dict) -> str:
+        """The event's JSON, made once: one emit's posts (the recent list's, then each page's) run back to back."""
+        if self._last_event is not event:
+            self._last_event, self._last_text = event, encode(event)
+        return self._last_text
+
     def _serve(self) -> None:
         asyncio.set_event_loop(self._loop)
         try:
@@ -359,7 +365,7 @@ class Console:
 
     def _register(self, page: _Page) -> None:
         page.registered = True
-        self.runner.connect(page.name, lambda event: self._post(lambda: self._queue_text(page, encode(event))),
+        self.runner.connect(page.name, lambda event: self._post(lambda: self._queue_text(page, self._text(event))),
                             lambda: self._post(self._close_when_sent, page))
         self._welcome(page)
 
@@ -400,8 +406,5 @@ class Console:
 def ui_socket(text: str, token: bytes | None) -> socket.socket:
     """The listening socket of ``--ui [HOST:]PORT``; UserError when the value is malformed, the port cannot be
     had, or the address is off loopback without a token."""
-    host, port = parse_listen(text, "--ui")
-    if token is None and not is_loopback(host):
-        raise UserError(f"--ui {text} lets other machines drive the arm: give a shared secret with --token-file FILE "
-                        "(the page asks for it), or serve on 127.0.0.1 and tunnel (ssh -L PORT:127.0.0.1:PORT)")
+    host, port = guarded_address(text, "--ui", token, asks="the page asks for it", verb="serve")
     return listening_socket(host, port, "--ui")

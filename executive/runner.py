@@ -35,6 +35,7 @@ from typing import Callable
 
 import py_trees
 
+from executive.behaviours.base import stage_label
 from executive.defaults import DEFAULT_TICK_HZ, MAX_TICK_HZ, MIN_TICK_HZ
 from executive.errors import CycleReason, Rejection, bug_line
 from executive.instructions import GRASP_OPS, InstructionError, parse_line
@@ -329,7 +330,7 @@ class Runner:
         current = queue_.current
         return {
             "running": None if current is None else {"id": current.id, **current.describe()},
-            "stage": None if current is None or tip is None else tip.name.rsplit(".", 1)[-1],
+            "stage": None if current is None or tip is None else stage_label(tip.name),
             "queued": [i.id for i in queue_.pending],
             "robot_time": round(self.stack.robot.now(), 4),
             "quitting": self.quitting,

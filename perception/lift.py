@@ -108,6 +108,15 @@ def back_project(frame: RGBDFrame, u, v, depth) -> np.ndarray:
     return camera @ frame.T_base_camera[:3, :3].T + frame.T_base_camera[:3, 3]
 
 
+def pixel_ray_depth_at_height(u: float, v: float, height: float, K: np.ndarray, T_base_camera: np.ndarray) -> float:
+    """Camera depth (m along the optical axis) where the ray through pixel (u, v) meets the plane z = height."""
+    ray_cam = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+    ray_base = T_base_camera[:3, :3] @ ray_cam
+    if abs(ray_base[2]) < 1e-9:
+        raise PerceptionError(PerceptionReason.BAD_CAMERA, "the camera does not look down at the table")
+    return float((height - T_base_camera[2, 3]) / ray_base[2])
+
+
 def _pixels_per_metre(frame: RGBDFrame, z_cam: float) -> float:
     return 0.5 * (frame.K[0, 0] + frame.K[1, 1]) / z_cam
 

@@ -17,6 +17,8 @@ import cv2
 import numpy as np
 
 from perception.errors import PerceptionError, PerceptionReason
+from perception.lift import pixel_ray_depth_at_height
+from perception.segmentation.scene import known_plane
 
 NET_INPUT_SIZE = 224
 
@@ -112,12 +114,11 @@ def table_pixels_per_metre(depth: np.ndarray, K: np.ndarray, T_base_camera: np.n
     known and looks down at it; otherwise (a dataset image without calibration) the median valid depth of
     the image's central square, which is mostly table.
     """
-    focal = float(np.asarray(K)[1, 1])
-    if T_base_camera is not None:
-        T = np.asarray(T_base_camera, dtype=np.float64)
-        height, axis_z = T[2, 3], T[2, 2]  # camera above the table; optical axis (camera z) in base z
-        if T.shape == (4, 4) and np.all(np.isfinite(T)) and height > 0 and axis_z < -0.1:
-            return focal / (height / -axis_z)
+    K = np.asarray(K)
+    focal = float(K[1, 1])
+    T = known_plane(T_base_camera)
+    if T is not None and T[2, 2] < -0.1:  # the optical axis (camera z) points down at the table
+        return focal / pixel_ray_depth_at_height(K[0, 2], K[1, 2], 0.0, K, T)
     h, w = depth.shape
     side = min(h, w) // 2
     centre = depth[(h - side) // 2 : (h + side) // 2, (w - side) // 2 : (w + side) // 2]

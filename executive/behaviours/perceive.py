@@ -26,7 +26,6 @@ class Perceive(StageBehaviour):
 
     def initialise(self) -> None:
         self._asked_at = self.stack.robot.now()
-        self._frame = None
         self._capture()
 
     def _capture(self) -> None:
@@ -38,9 +37,10 @@ class Perceive(StageBehaviour):
         if self._frame is None:
             self._capture()
         if self._frame is None:
-            if self.stack.robot.now() - self._asked_at < self.get_input("frame_timeout_s"):
+            timeout = self.get_input("frame_timeout_s")
+            if self.stack.robot.now() - self._asked_at < timeout:
                 return Status.RUNNING
-            return self.fail(CycleReason.NO_FRAME, f"the camera gave no frame within {self.get_input('frame_timeout_s'):g} s")
+            return self.fail(CycleReason.NO_FRAME, f"the camera gave no frame within {timeout:g} s")
         status, maps = self.poll_work()
         if status != Status.SUCCESS:
             return status

@@ -95,13 +95,15 @@ def format_table(figures: dict) -> str:
         lines.append(f"{'grasp IK alone':<38} {_cell(plan['ik'])}   "
                      f"success {100 * plan['ik_success_rate']:.1f}% of {plan['ik']['n']} poses (target >= 99%)")
     if "tick" in figures:
+        from executive.console import IDLE_FRAME_PERIOD_S
+
         tick = figures["tick"]
         lines.append("-- executive")
         lines.append(f"{'tree overhead per tick':<38} {_cell(tick['tick_overhead'])}   target <= 0.3 ms")
         lines.append(f"{'  the same, console attached':<38} {_cell(tick['tick_overhead_console'])}   target <= 0.3 ms")
         preview = tick["idle_preview"]
         lines.append(f"{'console preview while idle, moving':<38} {_cell(preview['moving'])}   "
-                     f"between ticks, at most every 0.25 s, {preview['camera']}")
+                     f"between ticks, at most every {IDLE_FRAME_PERIOD_S:g} s, {preview['camera']}")
         lines.append(f"{'console preview while idle, still':<38} {_cell(preview['still'])}")
         lines.append(f"{'instruction to first arm motion':<38} {_cell(tick['instruction_to_first_motion'])}")
     if "sim" in figures:

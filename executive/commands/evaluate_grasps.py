@@ -90,9 +90,10 @@ def evaluate(dataset, indices, network, margin_px: float, progress=None) -> dict
             counts["no_ground_truth"] += 1
             continue
         h, w = sample.depth.shape
+        frame = _cornell_frame(sample) if cornell else None
         if cornell:
             centre = np.vstack([r.points for r in sample.rectangles]).mean(axis=0)
-            size = network.crop_size(sample.depth, _cornell_frame(sample).K)
+            size = network.crop_size(sample.depth, frame.K)
             crop = CropTransform.around((float(centre[0]), float(centre[1])), (h, w), size)
         else:
             crop = CropTransform.around(((w - 1) / 2, (h - 1) / 2), (h, w), min(h, w))
@@ -101,7 +102,7 @@ def evaluate(dataset, indices, network, margin_px: float, progress=None) -> dict
         peaks = grasps_from_maps(maps, max_peaks=1)
         counts["network_peak"] += int(bool(peaks) and is_grasp_correct(peaks[0], sample.rectangles))
         try:
-            mask = segment(_cornell_frame(sample), BoxPrompt(*_union_box(sample.rectangles))).mask if cornell else sample.mask
+            mask = segment(frame, BoxPrompt(*_union_box(sample.rectangles))).mask if cornell else sample.mask
         except PerceptionError:
             counts["mask_failures"] += 1
             continue

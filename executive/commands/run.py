@@ -107,25 +107,22 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--backend kinova needs --rosbridge ws://HOST:PORT (rosbridge on the robot's ROS machine)")
     if kinova and args.calibration is None:
         raise UserError("--backend kinova needs --calibration FILE (the hand-eye calibration, see docs/kinova.md)")
-    from executive.channels import TcpServer, is_loopback, parse_listen, read_token_file, start_stdin_reader
+    from executive.channels import TcpServer, guarded_address, read_token_file, start_stdin_reader
     from executive.events import TextSink
     from executive.runner import Runner
     from executive.tree_loading import TREE_FILE, load_tree
 
     # Everything the user gave is checked before anything is built or moves.
     tree = load_tree(args.tree or TREE_FILE)
-    listen = parse_listen(args.listen) if args.listen else None
     token = read_token_file(args.token_file) if args.token_file else None
+    listen = guarded_address(args.listen, "--listen", token, asks="clients then send `auth TOKEN` first",
+                             verb="listen") if args.listen else None
     if args.token_file and listen is None and args.ui is None:
         raise UserError("--token-file guards TCP clients and console pages: use it with --listen HOST:PORT or --ui HOST:PORT")
     console_socket = None
     if args.ui is not None:
         from executive.console import ui_socket
         console_socket = ui_socket(args.ui, token)  # bound now: a port in use is told before anything is built
-    if listen is not None and token is None and not is_loopback(listen[0]):
-        raise UserError(f"--listen {args.listen} lets other machines drive the arm: give a shared secret with "
-                        "--token-file FILE (clients then send `auth TOKEN` first), or listen on 127.0.0.1 and tunnel "
-                        "(ssh -L PORT:127.0.0.1:PORT)")
     for option in ("weights", "detector_weights", "calibration"):
         path = getattr(args, option)
         if path is not None and not path.is_file():

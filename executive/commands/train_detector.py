@@ -62,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None:
         raise UserError("nothing to do: give --generate N to render a data set and/or --out FILE to train")
-    if args.ray and (args.generate is None or args.shard != (0, 1)):
-        raise UserError("--ray renders the shards of --generate N itself: give --generate, and no --shard")
+    arguments.check_sharding(args)
     if args.generate is not None:
         if args.generate < 10:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
@@ -72,13 +71,9 @@ def run(args: argparse.Namespace) -> int:
         config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category,
                               world=args.world)
         if args.ray:
-            from executive.cluster import cluster_cpus, connected, run_shards
+            from executive.cluster import render_shards
 
-            with connected(args.ray) as ray:
-                shards = cluster_cpus(ray)
-                run_shards(ray, render_dataset, shards, lambda done: print(f"shards done: {done}/{shards}"),
-                           args.data[0].resolve(), config)
-            # What follows is the indexing pass of --shard runs: it finds every image on disk.
+            render_shards(args.ray, render_dataset, args.data[0].resolve(), config)
         render_dataset(args.data[0], config, command=_command_line(), shard=args.shard)
     if args.out is None or args.shard != (0, 1):
         return 0

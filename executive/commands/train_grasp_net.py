@@ -68,8 +68,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None and not args.trials:
         raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
-    if args.ray and (args.generate is None or args.shard != (0, 1)):
-        raise UserError("--ray renders the shards of --generate N itself: give --generate, and no --shard")
+    arguments.check_sharding(args)
     try:
         if args.generate is not None:
             if args.generate < 10:
@@ -78,14 +77,11 @@ def run(args: argparse.Namespace) -> int:
             n_test = max(1, round(SPLIT_SHARES[2] * args.generate))
             params = GeneratorParams(n_train=args.generate - n_val - n_test, n_val=n_val, n_test=n_test, seed=args.seed)
             if args.ray:
-                from executive.cluster import cluster_cpus, connected, run_shards
+                from executive.cluster import render_shards
 
-                with connected(args.ray) as ray:
-                    shards = cluster_cpus(ray)
-                    bar = Progress(shards, "shards")
-                    # A worker's current folder is not ours: it gets the folder whole.
-                    run_shards(ray, generate_dataset, shards, bar.update, args.data.resolve(), params)
-                # What follows is the merging pass of --shard runs: it finds every image on disk.
+                # A worker's current folder is not ours: it gets the folder whole.
+                render_shards(args.ray, generate_dataset, args.data.resolve(), params,
+                              make_progress=lambda shards: Progress(shards, "shards").update)
             bar = Progress(args.generate if args.shard[1] == 1 else args.generate // args.shard[1], "generate")
             result = generate_dataset(args.data, params, progress=lambda done, total: bar.update(done // args.shard[1]),
                                       shard=args.shard)

@@ -155,19 +155,20 @@ class _Sampler:
             self.required_category = None
             self.target = len(self.specs)
             # Only the grasp network's held-out shapes (perception.training.grasp_data: every fifth) are targets.
-            index = HELD_OUT_SHAPE_EVERY * int(self.rng.integers(RANDOM_SHAPE_COUNT // HELD_OUT_SHAPE_EVERY))
-            target_extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
-            return ObjectSpec(SHAPE, (0.0, 0.0, None), _yaw_quaternion(yaw), target_extent, urdf=random_shape_reference(index))
+            return self._shape_spec(HELD_OUT_SHAPE_EVERY * int(self.rng.integers(RANDOM_SHAPE_COUNT // HELD_OUT_SHAPE_EVERY)), yaw)
         if categories is CATEGORIES and self.required_category is not None:
             categories, self.required_category = (self.required_category,), None
             self.target = len(self.specs)  # add() appends the spec drawn here
         elif categories is CATEGORIES and self.rng.random() < SHAPE_PROBABILITY:
-            index = int(self.rng.integers(RANDOM_SHAPE_COUNT))
-            target_extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
-            return ObjectSpec(SHAPE, (0.0, 0.0, None), _yaw_quaternion(yaw), target_extent, urdf=random_shape_reference(index))
+            return self._shape_spec(int(self.rng.integers(RANDOM_SHAPE_COUNT)), yaw)
         category = str(categories[int(self.rng.integers(len(categories)))])
         scale = float(self.rng.uniform(*MODELS[category].scale_range))
         return ObjectSpec(category, (0.0, 0.0, None), _yaw_quaternion(yaw), round(scale, 4))
+
+    def _shape_spec(self, index: int, yaw: float) -> ObjectSpec:
+        """Random shape ``index``, its size drawn (add() normalises it)."""
+        extent = float(self.rng.uniform(*SHAPE_EXTENT_RANGE))
+        return ObjectSpec(SHAPE, (0.0, 0.0, None), _yaw_quaternion(yaw), extent, urdf=random_shape_reference(index))
 
     def add(self, spec: ObjectSpec) -> int:
         """Create ``spec`` at the origin, resting on the table; random shapes get their size normalised here."""

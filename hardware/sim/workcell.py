@@ -9,7 +9,7 @@ perception. Object ids in the segmentation mask are indices into
 from __future__ import annotations
 
 import tempfile
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -98,9 +98,7 @@ class SimWorkcell:
                 self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
                                         position=camera_position, look_at=camera_look_at, up=camera_up)
             else:
-                pose = variation.camera
-                self.camera = SimCamera(self.world, size=camera_size, seed=self.seed, position=pose.position,
-                                        look_at=pose.look_at, up=pose.up, vertical_fov_deg=pose.vertical_fov_deg,
+                self.camera = SimCamera(self.world, size=camera_size, seed=self.seed, **asdict(variation.camera),
                                         light=variation.render_light(), depth_model=variation.depth_model)
                 variation.dress(self.client, [o.body_id for o in self.objects], self.world.table_id)
             self.world.advance(SETTLE_S)

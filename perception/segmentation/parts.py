@@ -95,20 +95,19 @@ class Parts:
         self.brightness = totals / np.maximum(self.area, 1)
         # Share of each part's pixels on steep surfaces: walls seen from above.
         self.steep = np.bincount(flat, steep.ravel()[where], minlength=count) / np.maximum(self.area, 1)
-        # Outline length of each part: its pixel pairs with any other label, the table's included.
+        # Outline length of each part (its pixel pairs with any other label, the table's included), and the
+        # boundary pixel pairs between two different parts, ordered (low label, high label).
         self.outline = np.zeros(count, np.int64)
-        for a, b in ((labels[:, :-1], labels[:, 1:]), (labels[:-1], labels[1:])):
-            differ = a != b
-            self.outline += np.bincount(a[differ], minlength=count) + np.bincount(b[differ], minlength=count)
-        self.outline[0] = 0
-        # Boundary pixel pairs between two different parts, ordered (low label, high label).
         pairs = []
         for a, b, ha, hb in (
             (labels[:, :-1], labels[:, 1:], h[:, :-1], h[:, 1:]),
             (labels[:-1], labels[1:], h[:-1], h[1:]),
         ):
-            sel = (a != b) & (a > 0) & (b > 0)
+            differ = a != b
+            self.outline += np.bincount(a[differ], minlength=count) + np.bincount(b[differ], minlength=count)
+            sel = differ & (a > 0) & (b > 0)
             pairs.append((a[sel], b[sel], (hb[sel] - ha[sel])))
+        self.outline[0] = 0
         la = np.concatenate([q[0] for q in pairs])
         lb = np.concatenate([q[1] for q in pairs])
         dh = np.concatenate([q[2] for q in pairs])

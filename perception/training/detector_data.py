@@ -113,7 +113,9 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
     (folder / "images").mkdir(parents=True, exist_ok=True)
     journal = folder / ("partial.jsonl" if shard[1] == 1 else f"partial.{shard[0]}-of-{shard[1]}.jsonl")
     done = {}
-    for partial in sorted(folder.glob("partial*.jsonl")):
+    # A shard needs only its own images (and those of an unsharded run); the indexing pass needs every shard's.
+    journals = sorted(folder.glob("partial*.jsonl")) if shard[1] == 1 else [folder / "partial.jsonl", journal]
+    for partial in (j for j in journals if j.is_file()):
         for line in partial.read_text().splitlines():
             entry = json.loads(line)
             if (folder / entry["file"]).is_file():

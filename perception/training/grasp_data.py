@@ -45,8 +45,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from hardware.sim.scenes import HELD_OUT_SHAPE_EVERY
 from perception.errors import PerceptionError, PerceptionReason
-from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp
+from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp, pixel_ray_depth_at_height
 from perception.types import Grasp2D
 
 
@@ -111,15 +112,6 @@ def heights_above_table(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndar
     z = R[2, 0] * x + R[2, 1] * y + R[2, 2] * d + t[2]
     z[d <= 0] = np.nan
     return z.astype(np.float32)
-
-
-def pixel_ray_depth_at_height(u: float, v: float, height: float, K: np.ndarray, T_base_camera: np.ndarray) -> float:
-    """Camera depth (m along the optical axis) where the ray through pixel (u, v) meets the plane z = height."""
-    ray_cam = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
-    ray_base = T_base_camera[:3, :3] @ ray_cam
-    if abs(ray_base[2]) < 1e-9:
-        raise PerceptionError(PerceptionReason.BAD_CAMERA, "grasp labels need a camera that looks down at the table")
-    return float((height - T_base_camera[2, 3]) / ray_base[2])
 
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray, outside):
@@ -456,7 +448,7 @@ class GeneratorParams:
     seed: int = 0
     scene_kinds: tuple[str, ...] = ("single", "cluttered", "stacked")
     held_out_categories: tuple[str, ...] = ("dinosaur", "mango")
-    held_out_shape_every: int = 5
+    held_out_shape_every: int = HELD_OUT_SHAPE_EVERY
     val_fraction: float = 0.1  # share of held-out-free scenes that go to val (until it is full)
     depth_noise: bool = True  # off only for the test fixtures, whose noise-free depth compresses to almost nothing
     labels: LabelParams = field(default_factory=LabelParams)
@@ -531,10 +523,9 @@ def _plan_splits(params: GeneratorParams):
                                                    "hold out fewer objects")
 
 
-def render_scene(spec, seed: int, depth_noise: bool = True, camera_pose: dict | None = None):
+def render_scene(spec, seed: int, depth_noise: bool = True, pose=None):
     """(frame, segmentation of object ids, SceneObjects, lowest point of each object) of a scene, as the
-    workcell's camera sees it (or a camera at ``camera_pose``: SimCamera's position, look_at, up,
-    vertical_fov_deg).
+    workcell's camera sees it (or a camera at ``pose``, a hardware.sim.randomised.CameraPose).
 
     The same objects, settling time and camera (noise seeded with ``seed``) as
     ``SimWorkcell(spec, seed)``, without loading the arm: it stands outside the
@@ -550,7 +541,7 @@ def render_scene(spec, seed: int, depth_noise: bool = True, camera_pose: dict | 
     world = SimWorld()
     try:
         objects = load_scene_objects(world, spec)
-        camera = SimCamera(world, noise=depth_noise, seed=seed, **(camera_pose or {}))
+        camera = SimCamera(world, noise=depth_noise, seed=seed, **(asdict(pose) if pose else {}))
         world.advance(SETTLE_S)
         frame = camera.capture()
         segmentation = object_segmentation(camera, objects)
