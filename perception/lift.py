@@ -14,7 +14,8 @@
   enough valid pixels there it is the median height of a ring just outside the
   mask, or the table plane z = 0 of the base frame when there is no mask.
   When that surface is less than ``min_finger_depth`` below the object's top
-  (a finger would land on a taller neighbour), the opening is narrowed in
+  (a finger would land on a taller neighbour; the table beside an object
+  thinner than that, a plate, is no neighbour), the opening is narrowed in
   ``narrowing_step`` steps, down to the object's extent along the axis plus
   ``finger_clearance`` on each side, until the neighbour is out of the sweep;
   when none clears it, the grasp is refused with reason ``fingers_blocked``,
@@ -152,6 +153,21 @@ def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParam
     return float(np.median(points[:, 2]))
 
 
+def _thin_on_support(frame: RGBDFrame, mask: np.ndarray, floor: float, params: LiftParams) -> bool:
+    """Whether the object is thinner than ``min_finger_depth`` (and the depth noise) above the surface it stands
+    on, and the fingers' floor is that surface: a plate on the table, which the fingers may only grip at
+    ``min_clearance`` above it, not a neighbour. Taller objects (a cup whose grasp centre is its inner floor
+    included) keep the refusal."""
+    support = _support_height(frame, mask, params)
+    if floor > support + SUPPORT_NOISE:
+        return False
+    vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
+    if len(vs) == 0:
+        return False
+    heights = back_project(frame, us, vs, frame.depth[vs, us])[:, 2]
+    return float(np.percentile(heights, 95)) - support < params.min_finger_depth + SUPPORT_NOISE
+
+
 def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, opening_px: float,
                   z_cam: float, params: LiftParams) -> float | None:
     """Base-frame z of the highest surface under either finger's sweep, or None with too few valid pixels.
@@ -261,7 +277,7 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     # Without a mask the strips would hold the object itself.
     floor = None if m is None else _finger_floor(frame, m, grasp.center, grasp.angle, opening_px, z_cam, params)
     ceiling = float(top[2]) - params.min_finger_depth
-    if floor is not None and floor > ceiling:
+    if floor is not None and floor > ceiling and not _thin_on_support(frame, m, floor, params):
         narrowed = _clear_opening(frame, m, grasp, opening_px, z_cam, ceiling, params)
         if narrowed is None:
             raise PerceptionError(PerceptionReason.FINGERS_BLOCKED, f"a finger would land on something {100 * floor:.1f} cm high beside "

@@ -9,7 +9,7 @@ import pytest
 
 from perception.bench import synthetic_box_scene
 from perception.errors import PerceptionError
-from perception.lift import lift_grasp, pixels_for_distance
+from perception.lift import LiftParams, lift_grasp, pixels_for_distance
 from perception.types import Grasp2D
 
 CENTRE_XY = (0.02, -0.44)
@@ -167,3 +167,19 @@ def test_a_neighbour_within_the_opening_narrows_it_or_refuses_the_grasp(scene, g
         with pytest.raises(PerceptionError) as info:
             lift_grasp(grasp, block, box)
         assert info.value.reason == "fingers_blocked"
+
+
+def test_a_plate_thinner_than_the_finger_depth_is_gripped_just_above_the_table_unless_a_neighbour_blocks_it():
+    """A 1 cm plate: the table under the fingers is less than min_finger_depth below its top, but it is the
+    plate's own support, so the fingers close at min_clearance; a 9 cm block beside it still refuses the grasp."""
+    frame, plate = synthetic_box_scene(0, size=(0.09, 0.06, 0.01), yaw=0.0, centre_xy=CENTRE_XY)
+    top = (*CENTRE_XY, 0.01)
+    u, v, z_cam = project(frame, top)
+    grasp = Grasp2D((u, v), image_angle_of_yaw(frame, math.pi / 2, top), 0.09 * frame.K[0, 0] / z_cam, 0.9)
+    params = LiftParams(min_clearance=0.005)
+    pose = lift_grasp(grasp, frame, plate, params=params)
+    assert pose.position[2] == pytest.approx(0.005, abs=0.003)
+    block = with_tall_patch(frame, np.asarray(CENTRE_XY) + (0.0, 0.04), 0.01, 0.09)
+    with pytest.raises(PerceptionError) as info:
+        lift_grasp(grasp, block, plate, params=params)
+    assert info.value.reason == "fingers_blocked"
