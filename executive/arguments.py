@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 
 MAX_SEED = 2**32 - 1  # numpy's and pybullet's seeds are 32-bit
 
@@ -70,6 +71,41 @@ def add_sharding(parser: argparse.ArgumentParser) -> None:
                         help="with --generate: render one shard per CPU of a Ray cluster (local, auto, HOST:PORT or "
                              "ray://HOST:10001; --data must be a folder every node shares), then merge here "
                              "(pip install -e '.[cluster]'; docs/cluster.md)")
+
+
+def device(text: str) -> str:
+    """An argparse type: ``cpu``, ``cuda`` or ``cuda:N``, the torch device a training command runs on."""
+    match = re.fullmatch(r"cpu|cuda(?::([0-9]+))?", text)
+    if match is None:
+        raise argparse.ArgumentTypeError(f"expected cpu, cuda or cuda:N, got {text!r}")
+    return text if match[1] is None else f"cuda:{int(match[1])}"
+
+
+def add_device(parser: argparse.ArgumentParser) -> None:
+    """``--device`` of a training command (checked by :func:`check_device` before any data is read)."""
+    parser.add_argument("--device", type=device, default="cpu", metavar="{cpu,cuda,cuda:N}",
+                        help="torch device to train on (default cpu; the weights are always written for the CPU)")
+
+
+def check_device(args: argparse.Namespace) -> None:
+    """``--device cuda[:N]`` needs a GPU that torch sees: refused in one line before anything is read or trained."""
+    if args.device == "cpu":
+        return
+    import torch
+
+    from executive.errors import UserError
+
+    visible = torch.cuda.device_count() if torch.cuda.is_available() else 0
+    if not visible:
+        if torch.version.cuda is None:
+            raise UserError(f"--device {args.device}: no CUDA GPU is visible to torch (this torch "
+                            f"{torch.__version__} is the CPU build): drop --device or install a CUDA build of torch")
+        raise UserError(f"--device {args.device}: no CUDA GPU is visible to torch (built for CUDA {torch.version.cuda}): "
+                        "drop --device or check the driver and CUDA_VISIBLE_DEVICES")
+    _, _, index = args.device.partition(":")
+    if index and int(index) >= visible:
+        raise UserError(f"--device {args.device}: torch sees {visible} CUDA GPU{'s' if visible > 1 else ''} "
+                        f"(cuda:0..cuda:{visible - 1})")
 
 
 def check_sharding(args: argparse.Namespace) -> None:

@@ -197,13 +197,15 @@ class DetectorNet(nn.Module):
         return [level(f) for level, f in zip(self.head, (o3, o4, o5))]
 
 
-def anchor_points(shapes: list[tuple[int, int]], strides=STRIDES) -> tuple[torch.Tensor, torch.Tensor]:
+def anchor_points(shapes: list[tuple[int, int]], strides=STRIDES,
+                  device: torch.device | str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
     """Cell centres (A, 2) in input pixels (x, y) and the stride of each (A,), for feature maps of (H, W) shapes."""
     points, stride_of = [], []
     for (h, w), s in zip(shapes, strides):
-        ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
+        ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32, device=device),
+                                torch.arange(w, dtype=torch.float32, device=device), indexing="ij")
         points.append(torch.stack(((xs.reshape(-1) + 0.5) * s, (ys.reshape(-1) + 0.5) * s), 1))
-        stride_of.append(torch.full((h * w,), float(s)))
+        stride_of.append(torch.full((h * w,), float(s), device=device))
     return torch.cat(points), torch.cat(stride_of)
 
 
@@ -214,7 +216,7 @@ def flatten_outputs(outputs: list[tuple[torch.Tensor, torch.Tensor]]) -> tuple[t
     and the anchor points (A, 2).
     """
     shapes = [tuple(box.shape[2:]) for box, _ in outputs]
-    points, stride_of = anchor_points(shapes)
+    points, stride_of = anchor_points(shapes, device=outputs[0][0].device)
     box_raw = torch.cat([box.flatten(2) for box, _ in outputs], 2).transpose(1, 2)
     logits = torch.cat([cls.flatten(2) for _, cls in outputs], 2).transpose(1, 2)
     distances = nn.functional.softplus(box_raw) * stride_of[None, :, None]
@@ -333,7 +335,10 @@ def save_weights(model: DetectorNet, path: Path, metadata: dict) -> None:
     metadata = dict(metadata)
     metadata["format"] = WEIGHTS_FORMAT
     metadata["parameters"] = int(sum(p.numel() for p in model.parameters()))
-    state = {"format": WEIGHTS_FORMAT, "classes": list(metadata["classes"]), "state_dict": model.state_dict()}
+    state_dict = model.state_dict()
+    for name, tensor in state_dict.items():
+        state_dict[name] = tensor.cpu()  # a model trained on a GPU is written for the CPU-only executive
+    state = {"format": WEIGHTS_FORMAT, "classes": list(metadata["classes"]), "state_dict": state_dict}
     torch.save(state, path)
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2) + "\n")
 

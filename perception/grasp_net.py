@@ -431,4 +431,7 @@ class GraspNetwork:
 def save_state_dict(model: nn.Module, path: str | os.PathLike) -> None:
     """Write ``model``'s weights as a plain state_dict, the format GraspNetwork.load reads first."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    torch.save(model.state_dict(), Path(path))
+    state_dict = model.state_dict()
+    for name, tensor in state_dict.items():
+        state_dict[name] = tensor.cpu()  # a model trained on a GPU is written for the CPU-only executive
+    torch.save(state_dict, Path(path))

@@ -25,6 +25,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--finetune-limit", type=arguments.integer(0, 10000), default=20, help="no step fine-tunes longer than this (default 20)")
     parser.add_argument("--lr", type=arguments.learning_rate, default=1e-3)
     parser.add_argument("--threads", type=arguments.threads, default=1)
+    arguments.add_device(parser)
     parser.add_argument("--seed", type=arguments.seed, default=0)
 
 
@@ -38,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--ratio {args.ratio}: must be between 0 and 1 (fraction of channels removed)")
     if args.steps < 1 or args.finetune_epochs < 1 or args.finetune_limit < args.finetune_epochs:
         raise UserError("--steps and --finetune-epochs must be >= 1 and --finetune-limit >= --finetune-epochs")
+    arguments.check_device(args)
     try:
         model, metadata = load_for_training(args.weights)
         data = load_dataset(args.data, tuple(metadata["input_size"]))
@@ -45,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from exc
     config = PruneConfig(ratio=args.ratio, steps=args.steps, tolerance=args.tolerance,
                          finetune_epochs=args.finetune_epochs, finetune_limit=args.finetune_limit)
-    finetune = TrainConfig(lr=args.lr, threads=args.threads, seed=args.seed, warmup_epochs=0.5)
+    finetune = TrainConfig(lr=args.lr, threads=args.threads, seed=args.seed, warmup_epochs=0.5, device=args.device)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")

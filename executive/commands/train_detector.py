@@ -48,6 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=arguments.integer(1, 4096), default=16)
     parser.add_argument("--lr", type=arguments.learning_rate, default=2e-3)
     parser.add_argument("--threads", type=arguments.threads, default=1, help="torch CPU threads (default 1: on a loaded shared CPU a second thread mostly waits)")
+    arguments.add_device(parser)
     parser.add_argument("--input-size", type=_size, default=(256, 192), help="network input WIDTHxHEIGHT (default 256x192)")
     parser.add_argument("--resume", action="store_true", help="continue from the checkpoint next to --out")
 
@@ -63,6 +64,7 @@ def run(args: argparse.Namespace) -> int:
     if args.generate is None and args.out is None:
         raise UserError("nothing to do: give --generate N to render a data set and/or --out FILE to train")
     arguments.check_sharding(args)
+    arguments.check_device(args)
     if args.generate is not None:
         if args.generate < 10:
             raise UserError(f"--generate {args.generate}: need at least 10 images for a train/val/test split")
@@ -89,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         data = combine_datasets([load_dataset(folder, net_config.input_size) for folder in args.data])
     except PerceptionError as exc:
         raise UserError(str(exc)) from exc
-    train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads)
+    train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
+                               device=args.device)
     out.parent.mkdir(parents=True, exist_ok=True)
     log_file = out.with_suffix(".log.jsonl")
     if not args.resume and log_file.exists():

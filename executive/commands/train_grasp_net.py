@@ -43,6 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=arguments.integer(1, 4096), default=4)
     parser.add_argument("--lr", type=arguments.learning_rate, default=1e-3)
     parser.add_argument("--threads", type=arguments.threads, default=1, help="torch CPU threads (default 1: fastest on a shared 2-core machine)")
+    arguments.add_device(parser)
     parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
     parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
                         help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")
@@ -69,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     if args.generate is None and args.out is None and not args.trials:
         raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
     arguments.check_sharding(args)
+    arguments.check_device(args)
     try:
         if args.generate is not None:
             if args.generate < 10:
@@ -96,7 +98,8 @@ def run(args: argparse.Namespace) -> int:
         if args.out is None:
             return 0
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
-                             channel_size=args.channel_size, seed=args.seed, num_threads=args.threads)
+                             channel_size=args.channel_size, seed=args.seed, num_threads=args.threads,
+                             device=args.device)
         metadata_file = Path(args.out).with_suffix(".json")
         if args.evaluate_only:
             if not metadata_file.is_file():

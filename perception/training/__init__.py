@@ -7,4 +7,5 @@ public grasp data sets for evaluation. Nothing here runs in the grasp cycle; it 
 - ``detector_data`` / ``detector_training``: render detection data sets, train the detector.
 - ``pruning``: structured pruning of the detector (torch-pruning).
 - ``datasets``: Cornell and Jacquard readers for ``executive evaluate-grasps``.
+- ``devices``: checkpoints written as CPU tensors, whatever device trained them.
 """

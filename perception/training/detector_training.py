@@ -1,4 +1,5 @@
-"""Training and evaluation of the category detector (``perception.detector``) on CPU.
+"""Training and evaluation of the category detector (``perception.detector``), on the CPU unless
+``TrainConfig.device`` names a GPU.
 
 - Data: a folder written by ``perception.training.detector_data`` (``dataset.json`` +
   PNG images, boxes in image pixels, train/val/test splits).
@@ -47,6 +48,7 @@ from perception.detector import (
     to_tensor,
 )
 from perception.training.detector_data import DATA_FORMAT
+from perception.training.devices import on_cpu
 from perception.errors import PerceptionError, PerceptionReason
 
 IOU_THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
@@ -337,15 +339,16 @@ def mean_average_precision(predictions, ground_truth, classes) -> dict:
 @torch.no_grad()
 def evaluate(model: nn.Module, data: DetectionData, split: str, batch_size: int = 16,
              conf_threshold: float = 0.001, iou_threshold: float = 0.6) -> dict:
-    """mAP of ``model`` on one split (boxes compared in network-input pixels)."""
+    """mAP of ``model`` on one split (boxes compared in network-input pixels), on the device the model is on."""
     was_training = model.training
     model.eval()
+    device = next(model.parameters()).device
     predictions, ground_truth = [], []
     ids = data.subset(split)
     for start in range(0, len(ids), batch_size):
         chunk = ids[start : start + batch_size]
-        boxes, logits, _ = flatten_outputs(model(to_tensor(np.stack([data.images[i] for i in chunk]))))
-        for img_boxes, img_probs, i in zip(boxes.numpy(), torch.sigmoid(logits).numpy(), chunk):
+        boxes, logits, _ = flatten_outputs(model(to_tensor(np.stack([data.images[i] for i in chunk])).to(device)))
+        for img_boxes, img_probs, i in zip(boxes.cpu().numpy(), torch.sigmoid(logits).cpu().numpy(), chunk):
             predictions.append(decode(img_boxes, img_probs, conf_threshold, iou_threshold, max_detections=300))
             ground_truth.append((data.boxes[i], data.labels[i]))
     model.train(was_training)
@@ -387,6 +390,7 @@ class TrainConfig:
     warmup_epochs: float = 1.0
     seed: int = 0
     threads: int = 1
+    device: str = "cpu"  # torch device of the model, its EMA and the batches; weights and checkpoints are written as CPU tensors
 
 
 def train(
@@ -399,13 +403,15 @@ def train(
     log_file: Path | None = None,
     eval_split: str = "val",
 ) -> tuple[nn.Module, list[dict]]:
-    """Train ``model`` in place for ``config.epochs``; returns (EMA model, per-epoch history).
+    """Train ``model`` in place for ``config.epochs``; returns (EMA model, per-epoch history), both models on
+    ``config.device``.
 
     With ``checkpoint``, the state is saved after every epoch; ``resume`` continues
-    from it (same model shapes required).
+    from it (same model shapes required, on any device).
     """
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
+    model.to(config.device)
     for p in model.parameters():  # a model that came out of an EMA (pruning's fine-tuning) is frozen
         p.requires_grad_(True)
     train_ids = data.subset("train")
@@ -444,7 +450,8 @@ def train(
         sums = {"loss": 0.0, "cls": 0.0, "box": 0.0}
         for batch_start in range(0, len(order), config.batch_size):
             chunk = order[batch_start : batch_start + config.batch_size]
-            images, boxes, labels, valid = collate([augment(data.images[i], data.boxes[i], data.labels[i], rng) for i in chunk])
+            batch = collate([augment(data.images[i], data.boxes[i], data.labels[i], rng) for i in chunk])
+            images, boxes, labels, valid = (t.to(config.device) for t in batch)
             lr = config.lr * (step + 1) / warmup_steps if step < warmup_steps else 0.5 * config.lr * (
                 1 + math.cos(math.pi * (step - warmup_steps) / max(1, total_steps - warmup_steps))
             ) + 0.01 * config.lr
@@ -483,8 +490,8 @@ def train(
         if checkpoint is not None:
             Path(checkpoint).parent.mkdir(parents=True, exist_ok=True)
             torch.save(
-                {"model": model.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
-                 "optimizer": optimizer.state_dict(), "epoch": epoch, "history": history},
+                on_cpu({"model": model.state_dict(), "ema": ema.model.state_dict(), "ema_updates": ema.updates,
+                        "optimizer": optimizer.state_dict(), "epoch": epoch, "history": history}),
                 checkpoint,
             )
     return ema.model, history

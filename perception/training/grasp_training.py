@@ -10,7 +10,8 @@ rectangles together, so the angles stay consistent with the image.
 Training is deterministic from a seed: every epoch draws its order,
 augmentation and dropout from generators seeded by (seed, epoch), so a run
 resumed from the checkpoint of epoch k continues exactly like an
-uninterrupted one.
+uninterrupted one (bit for bit on the CPU; on a GPU up to the rounding of
+its kernels, which is not fixed from run to run).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ import torch.nn.functional as F
 
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError, PerceptionReason
+from perception.training.devices import on_cpu
 from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
 from perception.grasp_net import INPUT_CHANNELS, GenerativeResnet, GraspNetwork, save_state_dict
 from perception.lift import pixels_for_distance
@@ -279,6 +281,7 @@ class TrainConfig:
     window: int | None = 128  # train on this part of each 224 px input (see training_sample); None = all of it
     num_threads: int = 1  # on a shared 2-core machine one thread trains faster than two
     max_val_images: int | None = None
+    device: str = "cpu"  # torch device of the model and batches; the weights are written as CPU tensors
 
 
 class Progress:
@@ -313,8 +316,14 @@ def _learning_rate(config: TrainConfig, epoch: int) -> float:
 
 
 def network_for_eval(model: GenerativeResnet, source: str) -> GraspNetwork:
-    """A GraspNetwork (folded, channels-last, the default post-processing) around a copy of ``model``."""
-    return GraspNetwork(copy.deepcopy(model).eval(), source)
+    """A GraspNetwork (folded, channels-last, the default post-processing) around a CPU copy of ``model``:
+    validation sees the network as the executive runs it."""
+    return GraspNetwork(copy.deepcopy(model).cpu().eval(), source)
+
+
+def _schedule(config: dict) -> dict:
+    """A configuration without its device: a checkpoint made on a GPU resumes on the CPU and back."""
+    return {k: v for k, v in config.items() if k != "device"}
 
 
 def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConfig(), resume: bool = False,
@@ -339,14 +348,14 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_dir}/train holds no *_RGB.png images: generate the data first")
     torch.set_num_threads(config.num_threads)
     torch.manual_seed(config.seed)
-    model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout)
+    model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout).to(config.device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     history: list[dict] = []
     best: dict | None = None
     start_epoch = 0
     if resume and checkpoint_path.is_file():
         state = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
-        if state["config"] != asdict(config):
+        if _schedule(state["config"]) != _schedule(asdict(config)):
             raise PerceptionError(PerceptionReason.BAD_CHECKPOINT, f"{checkpoint_path} was made with another configuration "
                                                     f"({state['config']}): resume with the same options or drop --resume")
         model.load_state_dict(state["model"])
@@ -370,8 +379,8 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         for b in range(0, len(order), config.batch_size):
             batch = [training_sample(read_labelled_image(train_files[i]), rng, config.augment, window=config.window)
                      for i in order[b:b + config.batch_size]]
-            x = torch.from_numpy(np.stack([s[0] for s in batch]))
-            y = torch.from_numpy(np.stack([s[1] for s in batch]))
+            x = torch.from_numpy(np.stack([s[0] for s in batch])).to(config.device)
+            y = torch.from_numpy(np.stack([s[1] for s in batch])).to(config.device)
             loss, _ = grasp_loss(model(x), y)
             optimiser.zero_grad()
             loss.backward()
@@ -401,8 +410,8 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         log(line)
         with log_path.open("a") as f:
             f.write(json.dumps(entry) + "\n")
-        torch.save({"model": model.state_dict(), "optimizer": optimiser.state_dict(), "epoch": epoch,
-                    "history": history, "best": best, "config": asdict(config)}, checkpoint_path)
+        torch.save(on_cpu({"model": model.state_dict(), "optimizer": optimiser.state_dict(), "epoch": epoch,
+                           "history": history, "best": best, "config": asdict(config)}), checkpoint_path)
     return {"history": history, "best_epoch": best["epoch"] if best else None, "checkpoint": str(checkpoint_path),
             "log": str(log_path)}
 

@@ -132,6 +132,9 @@ def prune_detector(
         candidate = prune_step(copy.deepcopy(accepted).train(), data.input_size, accepted_ratio, target)
         log(f"step {step}/{config.steps}: pruned to ratio {target:.2f}, {sum(p.numel() for p in candidate.parameters())} parameters; fine-tuning {epochs} epochs")
         candidate, _ = train(candidate, data, replace(finetune, epochs=epochs), log=log, log_file=log_file)
+        # Fine-tuning may run on a GPU; the next step's pruning, the acceptance (against the baseline's
+        # CPU mAP), the counts and the timing see the network on the CPU, where the executive runs it.
+        candidate = candidate.cpu()
         metrics = evaluate(candidate, data, "val")
         ok = base["mAP50"] - metrics["mAP50"] <= config.tolerance
         rows.append(_row(step, target, candidate, data.input_size, metrics, epochs, "accepted" if ok else "rolled back"))

@@ -9,8 +9,9 @@ import json
 import subprocess
 
 import pytest
+import torch
 
-from executive.cli import main
+from executive.cli import build_parser, main
 from tests.executive.test_channels import click_for, run_args
 
 TREE = """<root BTCPP_format="4"><BehaviorTree ID="A">{body}</BehaviorTree></root>"""
@@ -46,6 +47,57 @@ def test_bad_command_line_values_get_one_line_and_exit_2(argv, says, capsys):
 def test_an_events_path_that_is_a_folder_is_refused_before_the_stack_is_built(tmp_path, capsys):
     code, err = exit_and_stderr(["run", "--events", str(tmp_path)], capsys)
     assert code == 2 and err == [f"executive run: error: --events {tmp_path}: cannot write the event log there (Is a directory)"]
+
+
+TRAINING_COMMANDS = [
+    ["train-grasp-net", "--data", "x"],
+    ["train-detector", "--data", "x"],
+    ["prune-detector", "--weights", "w", "--data", "x", "--out", "o"],
+]
+
+
+def test_the_training_commands_train_on_the_cpu_unless_told_and_take_any_cuda_index():
+    parser = build_parser()
+    for command in TRAINING_COMMANDS:
+        assert parser.parse_args(command).device == "cpu"
+        assert parser.parse_args([*command, "--device", "cpu"]).device == "cpu"
+        assert parser.parse_args([*command, "--device", "cuda"]).device == "cuda"
+        assert parser.parse_args([*command, "--device", "cuda:01"]).device == "cuda:1"
+
+
+@pytest.mark.parametrize("command", TRAINING_COMMANDS, ids=lambda c: c[0])
+@pytest.mark.parametrize("value", ["tpu", "cuda:x", "cuda:", "CPU"])
+def test_a_device_that_is_not_cpu_or_cuda_gets_one_line_and_exit_2(command, value, capsys):
+    code, err = exit_and_stderr([*command, "--device", value], capsys)
+    assert code == 2 and len(err) == 1 and f"--device: expected cpu, cuda or cuda:N, got {value!r}" in err[0], err
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="the refusal is that of a machine without a CUDA GPU")
+@pytest.mark.parametrize("device", ["cuda", "cuda:7"])
+def test_cuda_without_a_gpu_is_refused_in_one_line_before_any_data_is_read_or_written(tmp_path, device, capsys):
+    commands = [
+        ["train-grasp-net", "--data", str(tmp_path / "grasp"), "--generate", "10", "--out", str(tmp_path / "g.pt")],
+        ["train-detector", "--data", str(tmp_path / "detector"), "--generate", "10", "--out", str(tmp_path / "d.pt")],
+        ["prune-detector", "--weights", str(tmp_path / "d.pt"), "--data", str(tmp_path / "detector"),
+         "--out", str(tmp_path / "p.pt")],
+    ]
+    for argv in commands:
+        code, err = exit_and_stderr([*argv, "--device", device], capsys)
+        assert code == 2 and len(err) == 1, err
+        assert err[0].startswith(f"executive {argv[0]}: error: --device {device}: no CUDA GPU is visible to torch"), err
+        assert "drop --device" in err[0]
+        if torch.version.cuda is None:
+            assert "is the CPU build" in err[0] and "install a CUDA build of torch" in err[0]
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.skipif(not 0 < torch.cuda.device_count() < 8, reason="needs a CUDA GPU and fewer than 8")
+def test_a_cuda_index_past_the_visible_gpus_gets_one_line_and_exit_2(tmp_path, capsys):
+    count = torch.cuda.device_count()
+    code, err = exit_and_stderr(["train-detector", "--data", str(tmp_path / "d"), "--generate", "10", "--device", "cuda:7"],
+                                capsys)
+    assert code == 2 and len(err) == 1 and f"--device cuda:7: torch sees {count} CUDA GPU" in err[0], err
+    assert f"(cuda:0..cuda:{count - 1})" in err[0] and not any(tmp_path.iterdir())
 
 
 @pytest.mark.parametrize("body, says", [

@@ -152,3 +152,49 @@ def test_fine_tuning_keeps_the_pruned_shapes_and_the_history_of_the_weights(tmp_
     assert metadata["pruning"] == {"ratio": 0.5} and metadata["fine_tuning"]["init"] == str(init)
     assert metadata["commands"][:2] == ["train", "prune"] and "--init" in metadata["commands"][-1]
     assert len(metadata["data"]["sets"]) == 2 and metadata["metrics"]["test"]["images"] == 6
+
+
+def tensors_in(obj):
+    if isinstance(obj, torch.Tensor):
+        yield obj
+    elif isinstance(obj, dict):
+        for value in obj.values():
+            yield from tensors_in(value)
+    elif isinstance(obj, (list, tuple)):
+        for value in obj:
+            yield from tensors_in(value)
+
+
+def test_training_on_the_cpu_by_name_gives_the_weights_of_the_default(tmp_path):
+    data = load_dataset(write_synthetic_dataset(tmp_path / "data", 12, size=(160, 120)), TINY.input_size)
+    runs = []
+    for config in (TrainConfig(epochs=1, batch_size=4, threads=1), TrainConfig(epochs=1, batch_size=4, threads=1, device="cpu")):
+        torch.manual_seed(0)
+        ema, history = train(DetectorNet(TINY), data, config, checkpoint=tmp_path / f"{len(runs)}.ckpt", log=lambda s: None)
+        runs.append((ema.state_dict(), history[0]["loss"]))
+    (default, default_loss), (named, named_loss) = runs
+    assert named_loss == default_loss and all(torch.equal(default[k], named[k]) for k in default)
+    assert all(t.device.type == "cpu" for t in tensors_in(torch.load(tmp_path / "1.ckpt", weights_only=False)))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_a_cuda_training_writes_cpu_weights_and_a_checkpoint_that_resumes_on_the_cpu(tmp_path, monkeypatch):
+    from executive.cli import main
+    from perception.detector import load_network
+
+    folder = write_synthetic_dataset(tmp_path / "data", 12, size=(160, 120))
+    out = tmp_path / "detector.pt"
+    argv = ["train-detector", "--data", str(folder), "--out", str(out), "--epochs", "1", "--batch-size", "4",
+            "--input-size", "160x128", "--device", "cuda"]
+    monkeypatch.setattr("sys.argv", ["executive", *argv])
+    assert main(argv) == 0
+    # Loaded without map_location, every tensor comes back where it was written.
+    assert all(t.device.type == "cpu" for t in torch.load(out, weights_only=True)["state_dict"].values())
+    checkpoint = out.with_suffix(".ckpt")
+    assert all(t.device.type == "cpu" for t in tensors_in(torch.load(checkpoint, weights_only=False)))
+    _, metadata = load_network(out)  # the executive's loader
+    assert metadata["training"]["device"] == "cuda" and metadata["metrics"]["test"]["images"] > 0
+    data = load_dataset(folder, (160, 128))
+    resumed, history = train(DetectorNet(DetectorConfig(input_size=(160, 128))), data, TrainConfig(epochs=2, batch_size=4),
+                             checkpoint=checkpoint, resume=True, log=lambda s: None)
+    assert [h["epoch"] for h in history] == [1, 2] and next(resumed.parameters()).device.type == "cpu"

@@ -5,6 +5,7 @@ The fixture set tests/fixtures/grasp_data was rendered by scripts/make_grasp_fix
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -193,3 +194,31 @@ def test_trial_check_executes_sampled_labels_in_the_simulation_and_records_them(
     assert {t["outcome"] for t in summary["trials"]} <= {"held", "dropped", "not_reachable"}
     assert summary["held"] >= 1  # the labels are grasps the simulated gripper can actually hold
     assert json.loads(manifest_path(data).read_text())["trials"]["held"] == summary["held"]
+
+
+def test_a_checkpoint_resumes_on_another_device(tmp_path):
+    config = TrainConfig(epochs=2, batch_size=2, channel_size=4, augment=False, num_threads=1, max_val_images=1)
+    run = tmp_path / "run"
+    train(FIXTURES, tmp_path / "w.pt", config, run_dir=run, log=lambda line: None, progress=False, stop_after=1)
+    checkpoint = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert checkpoint["config"]["device"] == "cpu"
+    checkpoint["config"]["device"] = "cuda:0"  # as a GPU run writes it (its tensors are CPU tensors either way)
+    torch.save(checkpoint, run / "checkpoint.pt")
+    resumed = train(FIXTURES, tmp_path / "w.pt", replace(config, device="cpu"), resume=True, run_dir=run,
+                    log=lambda line: None, progress=False)
+    assert [h["epoch"] for h in resumed["history"]] == [1, 2]
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_a_cuda_epoch_writes_cpu_weights_and_checkpoint(tmp_path):
+    config = TrainConfig(epochs=2, batch_size=2, channel_size=4, augment=False, num_threads=1, max_val_images=1,
+                         device="cuda")
+    out, run = tmp_path / "w.pt", tmp_path / "run"
+    train(FIXTURES, out, config, run_dir=run, log=lambda line: None, progress=False, stop_after=1)
+    assert all(t.device.type == "cpu" for t in torch.load(out, weights_only=True).values())
+    checkpoint = torch.load(run / "checkpoint.pt", weights_only=False)
+    assert all(t.device.type == "cpu" for t in checkpoint["model"].values())
+    assert all(t.device.type == "cpu" for state in checkpoint["optimizer"]["state"].values() for t in state.values())
+    resumed = train(FIXTURES, out, replace(config, device="cpu"), resume=True, run_dir=run, log=lambda line: None,
+                    progress=False)
+    assert [h["epoch"] for h in resumed["history"]] == [1, 2]

@@ -1,4 +1,5 @@
 """Structured pruning of the detector (Algorithm 2) on a tiny model."""
+import pytest
 import torch
 
 from perception.detector import DetectorConfig, DetectorNet, flatten_outputs
@@ -48,3 +49,13 @@ def test_accepted_steps_reach_the_target_ratio(tmp_path):
     assert sum(p.numel() for p in pruned.parameters()) == rows[2]["parameters"]
     assert pruned.stage4[0].conv.out_channels == 16
     assert all(r["FPS"] > 0 for r in rows)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA GPU")
+def test_fine_tuning_on_cuda_leaves_the_pruned_network_on_the_cpu(tmp_path):
+    data = load_dataset(write_synthetic_dataset(tmp_path / "d", 20, size=(96, 64)), TINY.input_size)
+    config = PruneConfig(ratio=0.5, steps=1, tolerance=1.0, finetune_epochs=1, finetune_limit=1, fps_threads=1)
+    pruned, rows = prune_detector(DetectorNet(TINY), data, config, TrainConfig(batch_size=8, threads=1, device="cuda"),
+                                  log=lambda s: None)
+    assert [r["status"] for r in rows] == ["baseline", "accepted"] and all(r["FPS"] > 0 for r in rows)
+    assert all(t.device.type == "cpu" for t in pruned.state_dict().values())
