@@ -30,7 +30,7 @@ class SimCamera:
                  light: dict | None = None, depth_model=None):
         """``light``: getCameraImage light arguments (TinyRenderer's defaults when None); ``depth_model``: a
         sensor model with ``apply(depth, rgb, f_px, rng)`` (hardware.sim.depth_sensor) used instead of the
-        configured Gaussian noise."""
+        configured Gaussian noise; ``noise=False`` gives the renderer's exact depth with either."""
         cfg = load_description().config["camera"]
         self._world = world
         self.width, self.height = (int(cfg["width"]), int(cfg["height"])) if size is None else (int(size[0]), int(size[1]))
@@ -84,9 +84,8 @@ class SimCamera:
 
     def capture(self) -> RGBDFrame:
         rgb, depth, _ = self.render()
-        if self.depth_model is not None:
-            depth = self.depth_model.apply(depth, rgb, float(self.K[1, 1]), self._rng)
-        elif self.noise:
-            depth = self.add_noise(depth)
+        if self.noise:
+            depth = (self.add_noise(depth) if self.depth_model is None
+                     else self.depth_model.apply(depth, rgb, float(self.K[1, 1]), self._rng))
         return RGBDFrame(rgb=rgb, depth=depth, K=self.K.copy(), T_base_camera=self.T_base_camera.copy(),
                          stamp=self._world.now())

@@ -98,7 +98,7 @@ class SimWorkcell:
                 self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed,
                                         position=camera_position, look_at=camera_look_at, up=camera_up)
             else:
-                self.camera = SimCamera(self.world, size=camera_size, seed=self.seed, **asdict(variation.camera),
+                self.camera = SimCamera(self.world, size=camera_size, noise=depth_noise, seed=self.seed, **asdict(variation.camera),
                                         light=variation.render_light(), depth_model=variation.depth_model)
                 variation.dress(self.client, [o.body_id for o in self.objects], self.world.table_id)
             self.world.advance(SETTLE_S)

@@ -72,3 +72,17 @@ def test_k_and_pose_project_an_off_centre_object_onto_its_pixels():
         centroid = pixels[on_top].mean(axis=0)
         assert np.linalg.norm(centroid - [u, v]) < 1.0
         assert abs(frame.depth[int(round(v)), int(round(u))] - z) < 0.002
+
+
+def test_a_randomised_world_without_depth_noise_gives_the_renderers_exact_depth():
+    """depth_noise=False turns off the randomised world's stereo sensor model as it does the plain camera's noise."""
+    from hardware.sim.randomised import WorldVariation
+
+    variation = WorldVariation.draw(3)
+    exact = {}
+    for noise in (False, True):
+        with SimWorkcell(scene="single", seed=3, depth_noise=noise, variation=variation) as cell:
+            _, rendered, _ = cell.robot.camera.render()
+            exact[noise] = (cell.robot.camera.capture().depth, rendered)
+    np.testing.assert_array_equal(exact[False][0], exact[False][1])
+    assert (exact[True][0] != exact[True][1]).mean() > 0.01  # the sensor model's faults are there with noise on
