@@ -10,7 +10,7 @@ when anything is returned for it, split by whether the detection or only the sea
 
 The default seeds (5000...) are held out from the detector's training (0...1001, 300000...300999,
 700000...700899, 800000...800299) and the tests. ``--world randomised`` shows every scene in the
-randomised world of its seed (random colours and textures, table, light, camera pose); ``--weights``
+randomised world of its seed (shape variants, random colours and textures, table, light, camera pose); ``--weights``
 measures other detector weights than the shipped ones.
 
     .venv/bin/python benchmarks/eval_category_search.py [--seeds 5000-5099] [--world randomised] [--json out.json]
@@ -34,18 +34,20 @@ MIN_VISIBLE_PIXELS = 150
 
 def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None, world: str = "plain") -> dict:
     """Per scene type: counts of detected / searched / wrong / missed present categories and of false alarms."""
-    from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim import SimWorkcell, build_scene_spec  # pybullet starts only when scenes are rendered
     from hardware.sim.randomised import WorldVariation
 
     detector = detector or Detector.load()
+    randomised = world == "randomised"
     results = {}
     for scene in scenes:
         counts = dict.fromkeys(("detected", "searched", "wrong", "missed", "absent", "false_alarm_detected",
                                 "false_alarm_searched", "scenes"), 0)
         for seed in seeds:
             try:
-                variation = WorldVariation.draw(seed) if world == "randomised" else None
-                with SimWorkcell(scene=scene, seed=seed, depth_noise=False, variation=variation) as cell:
+                spec = build_scene_spec(scene, seed, shape_variants=randomised)
+                variation = WorldVariation.draw(seed) if randomised else None
+                with SimWorkcell(scene=spec, seed=seed, depth_noise=False, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     boxes = {}
                     for obj in cell.objects:

@@ -11,7 +11,7 @@ shared, loaded machine the wall clock runs above it).
 
 The default seeds (2000...) are held out: the tests use seeds below 100; tuning used 200-214,
 1000-1039 and 3000-3039. ``--world randomised`` shows each scene in the randomised world of its seed
-(random colours and textures, table, light, camera pose, stereo depth faults).
+(shape variants, random colours and textures, table, light, camera pose, stereo depth faults).
 
     .venv/bin/python benchmarks/eval_segmentation.py [--seeds 2000-2019] [--world randomised] [--json out.json]
 """
@@ -57,10 +57,11 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
              world: str = "plain") -> dict:
     """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures
     (PerceptionError, counted as IoU 0), scenes rendered (seeds without a stable arrangement are skipped)."""
-    from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim import SimWorkcell, build_scene_spec  # pybullet starts only when scenes are rendered
     from hardware.sim.randomised import WorldVariation
 
     segmenter = segmenter or Segmenter()
+    randomised = world == "randomised"
     results = {}
     for scene in scenes:
         ious = {k: [] for k in PROMPTS}
@@ -71,8 +72,9 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
         for seed in seeds:
             rng = np.random.default_rng(seed)
             try:
-                variation = WorldVariation.draw(seed) if world == "randomised" else None
-                with SimWorkcell(scene=scene, seed=seed, depth_noise=True, variation=variation) as cell:
+                spec = build_scene_spec(scene, seed, shape_variants=randomised)
+                variation = WorldVariation.draw(seed) if randomised else None
+                with SimWorkcell(scene=spec, seed=seed, depth_noise=True, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     ids = cell.segmentation()
                     object_ids = [o.id for o in cell.objects]

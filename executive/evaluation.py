@@ -44,7 +44,7 @@ class TrialSpec:
     correction: bool
     scene_seed: int
     click_seed: int
-    world: str = "plain"  # "randomised": the same scene seen in a randomised world (hardware.sim.randomised)
+    world: str = "plain"  # "randomised": the same scene seed in a randomised world (hardware.sim.randomised)
 
     @property
     def trial(self) -> "TrialSpec":
@@ -159,7 +159,8 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     from hardware.sim import build_scene_spec
 
     try:
-        scene = build_scene_spec(spec.scene, spec.scene_seed, category=spec.category)
+        scene = build_scene_spec(spec.scene, spec.scene_seed, category=spec.category,
+                                 shape_variants=spec.world == "randomised")
     except SceneError as exc:
         # One unbuildable scene must not end an evaluation of thousands of trials; it counts as a failure.
         return _unjudged(spec, "scene_error", {"error": str(exc)})

@@ -80,7 +80,7 @@ class SimOptions:
     realtime: bool = False
     camera_size: tuple[int, int] = (640, 480)
     depth_noise: bool = True
-    world: str = "plain"  # "randomised": colours, textures, light, camera pose and depth faults drawn from the seed
+    world: str = "plain"  # "randomised": shape variants, colours, textures, light, camera pose and depth faults drawn from the seed
     weights: Path | None = None  # grasp network; None = the shipped weights
     detector_weights: Path | None = None  # None = the shipped detector
     image_dir: Path | None = None
@@ -139,14 +139,16 @@ def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack
 
     from hardware.sim import SimWorkcell
     from hardware.sim.randomised import WorldVariation
+    from hardware.sim.workcell import resolve_scene
+    randomised = options.world == "randomised"
     sim = SimWorkcell(
-        scene=options.scene,
+        scene=resolve_scene(options.scene, options.seed, shape_variants=randomised),
         seed=options.seed,
         gui=options.gui,
         realtime=options.realtime,
         depth_noise=options.depth_noise,
         camera_size=options.camera_size,
-        variation=WorldVariation.draw(options.seed) if options.world == "randomised" else None,
+        variation=WorldVariation.draw(options.seed) if randomised else None,
     )
     return Stack(robot=sim.robot, image_dir=options.image_dir, sim=sim, image_size=tuple(options.camera_size), **libraries)
 

@@ -41,9 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trials", type=arguments.count, default=50, help="trials per category, scene and mode (default: 50)")
     parser.add_argument("--seed", type=arguments.seed, default=0, help="evaluation seed (default: 0)")
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
-                        help="plain: the categories at their own colours under the configured camera; randomised: the "
-                             "same scenes with random colours, textures, light, camera pose and depth-sensor faults "
-                             "(hardware/sim/randomised.py) (default: plain)")
+                        help="plain: the categories in their canonical shapes and own colours under the configured "
+                             "camera; randomised: the same scene seeds with every object in a shape variant and random "
+                             "colours, textures, light, camera pose and depth-sensor faults (hardware/sim/randomised.py) "
+                             "(default: plain)")
     parser.add_argument("--tree", type=Path, help="tree of the corrected trials (default: trees/grasp_cycle.xml)")
     parser.add_argument("--raw-tree", type=Path,
                         help="tree of the raw trials (default: trees/grasp_cycle_no_correction.xml)")

@@ -38,8 +38,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--per-category", action="store_true",
                         help="with --generate: image i holds category i mod 10 (in a stacked scene, on a support), as the evaluation's scenes do")
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
-                        help="with --generate: plain, or every image in its own randomised world (colours, textures, "
-                             "table, light, camera pose: hardware/sim/randomised.py) (default plain)")
+                        help="with --generate: plain, or every image in its own randomised world (shape variants, "
+                             "colours, textures, table, light, camera pose: hardware/sim/randomised.py) (default plain)")
     arguments.add_sharding(parser)
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")

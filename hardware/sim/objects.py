@@ -12,6 +12,19 @@ the toy figures irregular the way real toys are. Sizes are plausible at scale
 gripper's 12 cm opening with room to spare (<= about 7 cm). Masses are scaled
 with the cube of the scale. The body's origin is the parts' volume centroid, so
 an object's pose is its centre of mass.
+
+Each builder draws its proportions from a ``ShapeVariant``: a seed gives one
+variant of the category (a banana's length, curl and thickness, a bottle's
+girth, length, shoulder and neck, a box's three sides, the animals' leg
+length and spread, body length and neck and tail angles, the fruits' axes,
+a tape's radius, wall and width, the families' sides and heights; a ball's
+one proportion is its size), no seed the canonical shape (a scene object
+without a ``shape`` seed gets it). Variants keep their parts touching, the
+object resting on its own parts at z = 0 and its narrow side within 7 cm at
+the top of its scales, or where the canonical shape is wider already (the
+rings, the mango, the open box, the flat object) within the canonical width.
+A variant's mass is the canonical mass times its volume over the canonical
+volume.
 """
 from __future__ import annotations
 
@@ -20,8 +33,9 @@ import math
 import shutil
 import tempfile
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pybullet
@@ -65,86 +79,170 @@ class Part:
 
 @dataclass(frozen=True)
 class ObjectModel:
-    parts: tuple[Part, ...]
-    mass: float  # kg at scale 1
+    build: Callable[[ShapeVariant], list[Part]]  # the collision parts of one shape variant
+    mass: float  # kg at scale 1 in the canonical shape; a variant's scales with its volume
     rgba: tuple[float, float, float, float]
     scale_range: tuple[float, float]  # scales the scene sampler draws from
-    visual_parts: tuple[Part, ...] | None = None  # finer looks than the collision parts, where contacts are costly
+    build_visual: Callable[[ShapeVariant], list[Part]] | None = None  # finer looks, where contacts are costly
+
+    def parts(self, shape: int | None = None) -> tuple[Part, ...]:
+        """The collision parts of shape variant ``shape`` (None: the canonical shape)."""
+        return tuple(self.build(ShapeVariant(shape)))
+
+    def visual_parts(self, shape: int | None = None) -> tuple[Part, ...]:
+        return self.parts(shape) if self.build_visual is None else tuple(self.build_visual(ShapeVariant(shape)))
+
+    def variant_mass(self, shape: int | None = None) -> float:
+        """kg at scale 1: the canonical mass times the variant's volume over the canonical one."""
+        return self.mass * (_volume(self.parts(shape)) / _volume(self.parts()))
+
+
+def _volume(parts) -> float:
+    return sum(p.volume for p in parts)
 
 
 HALF_PI = math.pi / 2.0
 ALONG_X = (0.0, HALF_PI, 0.0)  # turns a cylinder's z axis onto x
 
 
+class ShapeVariant:
+    """One seeded draw of an object's proportions (a scene object's ``shape`` seed).
+
+    The canonical shape (seed None) draws nothing: every factor is exactly 1 and every offset exactly 0, so
+    a builder's arithmetic (``fixed * factor``, ``fixed + offset``) gives the canonical parts bit for bit.
+    """
+
+    def __init__(self, seed: int | None = None):
+        self._rng = None if seed is None else np.random.default_rng(seed)
+
+    def factor(self, low: float, high: float) -> float:
+        return 1.0 if self._rng is None else float(self._rng.uniform(low, high))
+
+    def offset(self, low: float, high: float) -> float:
+        return 0.0 if self._rng is None else float(self._rng.uniform(low, high))
+
+
+def _hinged_shift(reach: float, angle: float, canonical_reach: float, canonical_angle: float) -> tuple[float, float]:
+    """How far a point ``reach`` from a hinge, at ``angle`` from the plane's first axis, moves from its canonical
+    place: exactly (0, 0) for the canonical shape, so that canonical centres stay their fixed numbers.
+    A part pitched by p about y has its z axis at angle p in the (z, x) plane."""
+    return (reach * math.cos(angle) - canonical_reach * math.cos(canonical_angle),
+            reach * math.sin(angle) - canonical_reach * math.sin(canonical_angle))
+
+
 def _legs(x: float, y: float, radius: float, length: float) -> list[Part]:
     return [Part("cylinder", (radius, length), (sx * x, sy * y, length / 2.0)) for sx in (1, -1) for sy in (1, -1)]
 
 
-def _horse() -> list[Part]:
+def _horse(v: ShapeVariant) -> list[Part]:
+    body, legs = v.factor(0.85, 1.2), v.factor(0.8, 1.25)
+    spread_x, spread_y = v.factor(0.85, 1.1), v.factor(0.9, 1.25)
+    neck_turn, tail_turn = v.offset(-0.25, 0.3), v.offset(-0.3, 0.3)
+    # The canonical tail hangs 5 mm clear of the rump; a variant's root is set into it.
+    tail_tuck_x, tail_tuck_z = v.offset(0.010, 0.013), v.offset(0.008, 0.011)
+    grow = 0.0225 * (body - 1.0)  # how far each end of the body moves out
+    rise = 0.036 * (legs - 1.0)
+    neck_pitch, tail_pitch = 0.6 + neck_turn, -0.5 + tail_turn
+    neck_dz, neck_dx = _hinged_shift(0.0175, neck_pitch, 0.0175, 0.6)  # about the neck's foot on the body
+    tail_dz, tail_dx = _hinged_shift(0.015, tail_pitch, 0.015, -0.5)  # about the tail's root
     return [
-        Part("capsule", (0.016, 0.045), (0.0, 0.0, 0.049), ALONG_X),
-        *_legs(0.024, 0.009, 0.005, 0.036),
-        Part("cylinder", (0.008, 0.035), (0.038, 0.0, 0.072), (0.0, 0.6, 0.0)),
-        Part("box", (0.016, 0.007, 0.008), (0.056, 0.0, 0.090), (0.0, 0.5, 0.0)),
-        Part("cylinder", (0.003, 0.030), (-0.048, 0.0, 0.045), (0.0, -0.5, 0.0)),
+        Part("capsule", (0.016, 0.045 * body), (0.0, 0.0, 0.049 + rise), ALONG_X),
+        *_legs(0.024 * body * spread_x, 0.009 * spread_y, 0.005, 0.036 * legs),
+        Part("cylinder", (0.008, 0.035), (0.038 + grow + neck_dx, 0.0, 0.072 + rise + neck_dz), (0.0, neck_pitch, 0.0)),
+        Part("box", (0.016, 0.007, 0.008), (0.056 + grow + 2.0 * neck_dx, 0.0, 0.090 + rise + 2.0 * neck_dz),
+             (0.0, 0.5 + neck_turn, 0.0)),
+        Part("cylinder", (0.003, 0.030), (-0.048 - grow + tail_tuck_x + tail_dx, 0.0, 0.045 + rise + tail_tuck_z + tail_dz),
+             (0.0, tail_pitch, 0.0)),
     ]
 
 
-def _crocodile() -> list[Part]:
+def _crocodile(v: ShapeVariant) -> list[Part]:
+    body, tail, legs = v.factor(0.85, 1.2), v.factor(0.85, 1.25), v.factor(0.8, 1.4)
+    # How far the legs reach out sideways (their inner faces stay under the body); legs sprawled further
+    # block the fingers closing on the low body.
+    sprawl = v.factor(0.8, 1.15)
+    tail_yaw = v.offset(-0.35, 0.35)  # the tail swung sideways about its root
+    grow = 0.026 * (body - 1.0)
+    rise = 0.010 * (legs - 1.0)
+    tail_dx, tail_dy = _hinged_shift(0.016 * tail, math.pi + tail_yaw, 0.016, math.pi)
+    tip_dx, tip_dy = _hinged_shift(0.038 + 0.032 * (tail - 1.0), math.pi + tail_yaw, 0.038, math.pi)
+    leg_y = 0.020 + 0.006 * (sprawl - 1.0)
     return [
-        Part("box", (0.026, 0.015, 0.009), (0.0, 0.0, 0.013)),
-        Part("box", (0.016, 0.010, 0.006), (0.040, 0.0, 0.010)),
-        Part("sphere", (0.004,), (0.026, 0.007, 0.022)),
-        Part("sphere", (0.004,), (0.026, -0.007, 0.022)),
-        Part("box", (0.016, 0.009, 0.006), (-0.040, 0.0, 0.010)),
-        Part("box", (0.008, 0.005, 0.004), (-0.062, 0.0, 0.007)),
-        *[Part("box", (0.006, 0.006, 0.005), (sx * 0.018, sy * 0.020, 0.005)) for sx in (1, -1) for sy in (1, -1)],
+        Part("box", (0.026 * body, 0.015, 0.009), (0.0, 0.0, 0.013 + rise)),
+        Part("box", (0.016, 0.010, 0.006), (0.040 + grow, 0.0, 0.010 + rise)),
+        Part("sphere", (0.004,), (0.026 + grow, 0.007, 0.022 + rise)),
+        Part("sphere", (0.004,), (0.026 + grow, -0.007, 0.022 + rise)),
+        Part("box", (0.016 * tail, 0.009, 0.006), (-0.040 - grow + tail_dx, tail_dy, 0.010 + rise), (0.0, 0.0, tail_yaw)),
+        Part("box", (0.008, 0.005, 0.004), (-0.062 - grow + tip_dx, tip_dy, 0.007 + rise), (0.0, 0.0, tail_yaw)),
+        *[Part("box", (0.006, 0.006 * sprawl, 0.005 * legs), (sx * 0.018 * body, sy * leg_y, 0.005 * legs))
+          for sx in (1, -1) for sy in (1, -1)],
     ]
 
 
-def _turtle() -> list[Part]:
+def _turtle(v: ShapeVariant) -> list[Part]:
+    long, wide, high = v.factor(0.85, 1.2), v.factor(0.85, 1.0), v.factor(0.85, 1.2)
+    legs, head = v.factor(0.85, 1.4), v.factor(0.85, 1.2)  # shorter legs would sink the shell below the table
+    grow = 0.040 * (long - 1.0)
+    # Legs raise the shell; a taller shell's centre rises with its underside kept where the legs meet it.
+    rise = 0.012 * (legs - 1.0) + 0.016 * (high - 1.0)
     return [
-        Part("ellipsoid", (0.040, 0.030, 0.016), (0.0, 0.0, 0.018)),
-        Part("sphere", (0.010,), (0.046, 0.0, 0.016)),
-        *[Part("cylinder", (0.007, 0.012), (sx * 0.024, sy * 0.026, 0.006)) for sx in (1, -1) for sy in (1, -1)],
-        Part("capsule", (0.004, 0.006), (-0.042, 0.0, 0.010), ALONG_X),
+        Part("ellipsoid", (0.040 * long, 0.030 * wide, 0.016 * high), (0.0, 0.0, 0.018 + rise)),
+        Part("sphere", (0.010 * head,), (0.046 + grow, 0.0, 0.016 + rise)),
+        *[Part("cylinder", (0.007, 0.012 * legs), (sx * 0.024 * long, sy * 0.026 * wide, 0.006 * legs))
+          for sx in (1, -1) for sy in (1, -1)],
+        Part("capsule", (0.004, 0.006), (-0.042 - grow, 0.0, 0.010 + rise), ALONG_X),
     ]
 
 
-def _dinosaur() -> list[Part]:
+def _dinosaur(v: ShapeVariant) -> list[Part]:
+    body, legs, spread_y = v.factor(0.85, 1.2), v.factor(0.8, 1.3), v.factor(0.9, 1.2)
+    neck_turn, tail_turn = v.offset(-0.3, 0.25), v.offset(-0.25, 0.3)
+    grow = 0.028 * (body - 1.0)
+    rise = 0.032 * (legs - 1.0)
+    neck_pitch, tail_pitch = 0.7 + neck_turn, -1.2 + tail_turn
+    neck_dz, neck_dx = _hinged_shift(0.0175, neck_pitch, 0.0175, 0.7)  # about the neck's foot on the body
+    tail_dz, tail_dx = _hinged_shift(0.020, tail_pitch, 0.020, -1.2)  # about the tail's root
     return [
-        Part("ellipsoid", (0.028, 0.015, 0.016), (0.0, 0.0, 0.045)),
-        *_legs(0.016, 0.009, 0.006, 0.032),
-        Part("capsule", (0.006, 0.035), (0.033, 0.0, 0.068), (0.0, 0.7, 0.0)),
-        Part("ellipsoid", (0.011, 0.006, 0.006), (0.050, 0.0, 0.088)),
-        Part("capsule", (0.006, 0.040), (-0.040, 0.0, 0.040), (0.0, -1.2, 0.0)),
-        *[Part("box", (0.005, 0.002, 0.005), (dx, 0.0, 0.062)) for dx in (-0.012, 0.0, 0.012)],
+        Part("ellipsoid", (0.028 * body, 0.015, 0.016), (0.0, 0.0, 0.045 + rise)),
+        *_legs(0.016 * body, 0.009 * spread_y, 0.006, 0.032 * legs),
+        Part("capsule", (0.006, 0.035), (0.033 + grow + neck_dx, 0.0, 0.068 + rise + neck_dz), (0.0, neck_pitch, 0.0)),
+        Part("ellipsoid", (0.011, 0.006, 0.006), (0.050 + grow + 2.0 * neck_dx, 0.0, 0.088 + rise + 2.0 * neck_dz)),
+        Part("capsule", (0.006, 0.040), (-0.040 - grow + tail_dx, 0.0, 0.040 + rise + tail_dz), (0.0, tail_pitch, 0.0)),
+        *[Part("box", (0.005, 0.002, 0.005), (dx * body, 0.0, 0.062 + rise)) for dx in (-0.012, 0.0, 0.012)],
     ]
 
 
-def _banana() -> list[Part]:
-    bend_radius, half_span, segments = 0.08, math.radians(38.0), 5
+def _banana(v: ShapeVariant) -> list[Part]:
+    length, curl, thickness = v.factor(0.8, 1.25), v.factor(0.7, 1.15), v.factor(0.85, 1.05)
+    # The same arc length bent over more or less of a circle: a tighter curl is a smaller bend radius.
+    bend_radius, half_span, segments = 0.08 * length / curl, math.radians(38.0) * curl, 5
     parts = []
     step = 2.0 * half_span / segments
     for i in range(segments):
         theta = -half_span + (i + 0.5) * step
-        radius = 0.015 if i in (0, segments - 1) else 0.019
+        radius = (0.015 if i in (0, segments - 1) else 0.019) * thickness
         chord = 2.0 * bend_radius * math.sin(step / 2.0)
         parts.append(Part("capsule", (radius, chord),
-                          (bend_radius * math.sin(theta), bend_radius * (1.0 - math.cos(theta)), 0.019),
+                          (bend_radius * math.sin(theta), bend_radius * (1.0 - math.cos(theta)), 0.019 * thickness),
                           (0.0, HALF_PI, theta)))
     return parts
 
 
-def _mango() -> list[Part]:
-    return [Part("ellipsoid", (0.045, 0.034, 0.031), (0.0, 0.0, 0.031)),
-            Part("cylinder", (0.003, 0.006), (0.044, 0.0, 0.036), ALONG_X)]
+def _mango(v: ShapeVariant) -> list[Part]:
+    # Never wider than the canonical mango, which at the top of its scales is the gripper's 7 cm already;
+    # its height follows its width, so that it stays flatter than wide and rests on its flat side.
+    long, wide, flat = v.factor(0.85, 1.15), v.factor(0.85, 1.0), v.factor(0.9, 1.05)
+    high = wide * flat
+    return [Part("ellipsoid", (0.045 * long, 0.034 * wide, 0.031 * high), (0.0, 0.0, 0.031 * high)),
+            Part("cylinder", (0.003, 0.006), (0.044 * long, 0.0, 0.036 * high), ALONG_X)]
 
 
-def _lemon() -> list[Part]:
-    return [Part("ellipsoid", (0.034, 0.025, 0.025), (0.0, 0.0, 0.025)),
-            Part("capsule", (0.006, 0.006), (0.034, 0.0, 0.025), ALONG_X),
-            Part("capsule", (0.006, 0.006), (-0.034, 0.0, 0.025), ALONG_X)]
+def _lemon(v: ShapeVariant) -> list[Part]:
+    long, girth, tips = v.factor(0.85, 1.2), v.factor(0.88, 1.12), v.factor(0.8, 1.2)
+    axis_height = 0.025 * girth
+    return [Part("ellipsoid", (0.034 * long, 0.025 * girth, 0.025 * girth), (0.0, 0.0, axis_height)),
+            Part("capsule", (0.006 * tips, 0.006), (0.034 * long, 0.0, axis_height), ALONG_X),
+            Part("capsule", (0.006 * tips, 0.006), (-0.034 * long, 0.0, axis_height), ALONG_X)]
 
 
 def _ring(mid_radius: float, wall: float, height: float, segments: int, z0: float = 0.0) -> list[Part]:
@@ -155,30 +253,37 @@ def _ring(mid_radius: float, wall: float, height: float, segments: int, z0: floa
             for phi in (2.0 * math.pi * k / segments for k in range(segments))]
 
 
-def _tape(segments: int) -> list[Part]:
-    return _ring(0.040, 0.010, 0.026, segments)
+# Rings (tape, mug, bowl) are grasped across their wall, and are wider than 7 cm already: a variant is never wider.
+def _tape(v: ShapeVariant, segments: int) -> list[Part]:
+    # Close to the canonical roll, whose grasps the network learnt (a 7 mm wall slipped from the grip in a
+    # trial); a thicker wall grows inwards.
+    radius, wall, width = v.factor(0.92, 1.0), v.factor(0.9, 1.25), v.factor(0.85, 1.15)
+    return _ring(0.040 * radius - 0.005 * (wall - 1.0), 0.010 * wall, 0.026 * width, segments)
 
 
-def _mug(segments: int) -> list[Part]:
-    radius, wall, height, bottom = 0.036, 0.005, 0.085, 0.006
+def _mug(v: ShapeVariant, segments: int) -> list[Part]:
+    tall = v.factor(0.8, 1.2)
+    radius, wall, height, bottom = 0.036 * v.factor(0.85, 1.0), 0.005, 0.085 * tall, 0.006
     return [
         Part("cylinder", (radius, bottom), (0.0, 0.0, bottom / 2.0)),
         *_ring(radius - wall / 2.0, wall, height - bottom, segments, z0=bottom),
-        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.068)),  # the handle: two arms and a grip
-        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.022)),
-        Part("box", (0.004, 0.005, 0.027), (radius + 0.012, 0.0, 0.045)),
+        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.068 * tall)),  # the handle: two arms and a grip
+        Part("box", (0.008, 0.005, 0.004), (radius + 0.006, 0.0, 0.022 * tall)),
+        Part("box", (0.004, 0.005, 0.027 * tall), (radius + 0.012, 0.0, 0.045 * tall)),
     ]
 
 
-def _bowl(segments: int) -> list[Part]:
-    radius, wall, height, bottom = 0.048, 0.005, 0.040, 0.005
+def _bowl(v: ShapeVariant, segments: int) -> list[Part]:
+    radius, wall, height, bottom = 0.048 * v.factor(0.8, 1.0), 0.005, 0.040 * v.factor(0.75, 1.4), 0.005
     return [Part("cylinder", (radius, bottom), (0.0, 0.0, bottom / 2.0)),
             *_ring(radius - wall / 2.0, wall, height - bottom, segments, z0=bottom)]
 
 
-def _open_box() -> list[Part]:
+def _open_box(v: ShapeVariant) -> list[Part]:
     # The floor is thicker than the segmenter's foreground height (5 mm): a thinner one is the table to a camera.
-    hx, hy, height, wall, floor = 0.045, 0.032, 0.040, 0.004, 0.008
+    # Its narrow side is 7 cm at the top of its scales already: a variant is never wider.
+    hx, hy, height = 0.045 * v.factor(0.85, 1.15), 0.032 * v.factor(0.85, 1.0), 0.040 * v.factor(0.75, 1.4)
+    wall, floor = 0.004, 0.008
     walls_z = floor + (height - floor) / 2.0
     return [Part("box", (hx, hy, floor / 2.0), (0.0, 0.0, floor / 2.0)),
             Part("box", (wall / 2.0, hy, (height - floor) / 2.0), (hx - wall / 2.0, 0.0, walls_z)),
@@ -187,48 +292,79 @@ def _open_box() -> list[Part]:
             Part("box", (hx, wall / 2.0, (height - floor) / 2.0), (0.0, -hy + wall / 2.0, walls_z))]
 
 
-def _tool() -> list[Part]:
-    return [Part("cylinder", (0.011, 0.100), (-0.020, 0.0, 0.011), ALONG_X),  # the handle
-            Part("box", (0.012, 0.030, 0.011), (0.042, 0.0, 0.011))]  # the head, across
+def _ball(_: ShapeVariant) -> list[Part]:
+    """A ball's one proportion is its size, which its wide scale range (3-7 cm) draws already."""
+    return [Part("sphere", (0.025,), (0.0, 0.0, 0.025))]
 
 
-def _bottle() -> list[Part]:
-    axis_height = 0.030  # lying on its side
+def _flat(v: ShapeVariant) -> list[Part]:
+    # Never wider than the canonical one (7.2 cm at the top of its scales); never thinner than 9 mm, which
+    # the segmenter's 5 mm foreground height still tells from the table.
+    half_height = 0.005 * v.factor(0.9, 1.3)
+    return [Part("box", (0.045 * v.factor(0.8, 1.2), 0.030 * v.factor(0.8, 1.0), half_height), (0.0, 0.0, half_height))]
+
+
+def _tall(v: ShapeVariant) -> list[Part]:
+    tall = v.factor(0.85, 1.12)
+    return [Part("cylinder", (0.025 * v.factor(0.85, 1.15), 0.14 * tall), (0.0, 0.0, 0.07 * tall))]
+
+
+def _tool(v: ShapeVariant) -> list[Part]:
+    # The head stays as thick as the handle, so that both rest on the table; the handle-head joint stays at x = 0.03.
+    thick, handle, head_long, head_wide = v.factor(0.8, 1.2), v.factor(0.8, 1.12), v.factor(0.8, 1.4), v.factor(0.7, 1.05)
+    radius = 0.011 * thick
+    handle_part = Part("cylinder", (radius, 0.100 * handle), (-0.020 - 0.050 * (handle - 1.0), 0.0, radius), ALONG_X)
+    head_across = Part("box", (0.012 * head_long, 0.030 * head_wide, radius), (0.042 + 0.012 * (head_long - 1.0), 0.0, radius))
+    return [handle_part, head_across]
+
+
+def _bottle(v: ShapeVariant) -> list[Part]:
+    girth, body, shoulder = v.factor(0.8, 1.1), v.factor(0.8, 1.2), v.factor(0.85, 1.15)
+    neck, neck_girth = v.factor(0.7, 2.0), v.factor(0.85, 1.15)
+    # The canonical shoulder stands 0.5 mm clear of the body; a variant's is seated into it.
+    seat = v.offset(0.0015, 0.0025)
+    axis_height = 0.030 * girth  # lying on its side
+    body_back = 0.0425 * (body - 1.0)  # the body grows backwards from its shoulder
+    neck_out = 0.014 * (neck - 1.0)
     return [
-        Part("cylinder", (0.030, 0.085), (-0.012, 0.0, axis_height), ALONG_X),
-        Part("cylinder", (0.020, 0.012), (0.037, 0.0, axis_height), ALONG_X),
-        Part("cylinder", (0.013, 0.014), (0.049, 0.0, axis_height), ALONG_X),
-        Part("cylinder", (0.014, 0.010), (0.060, 0.0, axis_height), ALONG_X),
+        Part("cylinder", (0.030 * girth, 0.085 * body), (-0.012 - body_back, 0.0, axis_height), ALONG_X),
+        Part("cylinder", (0.020 * shoulder, 0.012), (0.037 - seat, 0.0, axis_height), ALONG_X),
+        Part("cylinder", (0.013 * neck_girth, 0.014 * neck), (0.049 - seat + neck_out / 2.0, 0.0, axis_height), ALONG_X),
+        Part("cylinder", (0.014 * neck_girth, 0.010), (0.060 - seat + neck_out, 0.0, axis_height), ALONG_X),
     ]
 
 
-def _box() -> list[Part]:
-    return [Part("box", (0.040, 0.028, 0.022), (0.0, 0.0, 0.022))]
+def _box(v: ShapeVariant) -> list[Part]:
+    half_height = 0.022 * v.factor(0.85, 1.4)  # a box of under 3.5 cm, long and wide, came out of an empty grasp
+    return [Part("box", (0.040 * v.factor(0.8, 1.25), 0.028 * v.factor(0.75, 1.1), half_height), (0.0, 0.0, half_height))]
 
 
 ANIMAL_SCALES = (0.8, 0.95)
 PRODUCE_SCALES = (0.9, 1.05)
 MODELS: dict[str, ObjectModel] = {
-    "horse": ObjectModel(tuple(_horse()), 0.05, (0.50, 0.30, 0.15, 1.0), ANIMAL_SCALES),
-    "crocodile": ObjectModel(tuple(_crocodile()), 0.05, (0.15, 0.45, 0.15, 1.0), ANIMAL_SCALES),
-    "turtle": ObjectModel(tuple(_turtle()), 0.06, (0.10, 0.60, 0.60, 1.0), ANIMAL_SCALES),
-    "dinosaur": ObjectModel(tuple(_dinosaur()), 0.05, (0.55, 0.25, 0.70, 1.0), ANIMAL_SCALES),
-    "banana": ObjectModel(tuple(_banana()), 0.08, (0.95, 0.82, 0.25, 1.0), PRODUCE_SCALES),
-    "mango": ObjectModel(tuple(_mango()), 0.11, (0.95, 0.50, 0.10, 1.0), PRODUCE_SCALES),
-    "lemon": ObjectModel(tuple(_lemon()), 0.09, (0.85, 0.95, 0.20, 1.0), PRODUCE_SCALES),
+    "horse": ObjectModel(_horse, 0.05, (0.50, 0.30, 0.15, 1.0), ANIMAL_SCALES),
+    "crocodile": ObjectModel(_crocodile, 0.05, (0.15, 0.45, 0.15, 1.0), ANIMAL_SCALES),
+    "turtle": ObjectModel(_turtle, 0.06, (0.10, 0.60, 0.60, 1.0), ANIMAL_SCALES),
+    "dinosaur": ObjectModel(_dinosaur, 0.05, (0.55, 0.25, 0.70, 1.0), ANIMAL_SCALES),
+    "banana": ObjectModel(_banana, 0.08, (0.95, 0.82, 0.25, 1.0), PRODUCE_SCALES),
+    "mango": ObjectModel(_mango, 0.11, (0.95, 0.50, 0.10, 1.0), PRODUCE_SCALES),
+    "lemon": ObjectModel(_lemon, 0.09, (0.85, 0.95, 0.20, 1.0), PRODUCE_SCALES),
     # A 10-sided collision ring keeps contacts cheap (16 segments made each physics step 8x slower); the looks
     # use 16, pybullet's limit of shapes per visual shape array (more are silently dropped).
-    "tape": ObjectModel(tuple(_tape(10)), 0.07, (0.93, 0.91, 0.83, 1.0), PRODUCE_SCALES, visual_parts=tuple(_tape(16))),
-    "bottle": ObjectModel(tuple(_bottle()), 0.10, (0.15, 0.35, 0.85, 1.0), PRODUCE_SCALES),
-    "box": ObjectModel(tuple(_box()), 0.10, (0.80, 0.15, 0.15, 1.0), PRODUCE_SCALES),
+    "tape": ObjectModel(partial(_tape, segments=10), 0.07, (0.93, 0.91, 0.83, 1.0), PRODUCE_SCALES,
+                        build_visual=partial(_tape, segments=16)),
+    "bottle": ObjectModel(_bottle, 0.10, (0.15, 0.35, 0.85, 1.0), PRODUCE_SCALES),
+    "box": ObjectModel(_box, 0.10, (0.80, 0.15, 0.15, 1.0), PRODUCE_SCALES),
     # The household families, at plausible masses (a ceramic mug is heavier still: 0.3 kg and up).
-    "mug": ObjectModel(tuple(_mug(10)), 0.20, (0.92, 0.92, 0.88, 1.0), (0.9, 1.1), visual_parts=tuple(_mug(12))),
-    "bowl": ObjectModel(tuple(_bowl(10)), 0.15, (0.85, 0.75, 0.60, 1.0), (0.85, 1.05), visual_parts=tuple(_bowl(15))),
-    "open_box": ObjectModel(tuple(_open_box()), 0.06, (0.55, 0.45, 0.30, 1.0), (0.9, 1.1)),
-    "ball": ObjectModel((Part("sphere", (0.025,), (0.0, 0.0, 0.025)),), 0.06, (0.95, 0.45, 0.10, 1.0), (0.6, 1.4)),
-    "flat": ObjectModel((Part("box", (0.045, 0.030, 0.005), (0.0, 0.0, 0.005)),), 0.05, (0.20, 0.20, 0.22, 1.0), (0.9, 1.2)),
-    "tall": ObjectModel((Part("cylinder", (0.025, 0.14), (0.0, 0.0, 0.07)),), 0.15, (0.62, 0.62, 0.62, 1.0), (0.85, 1.05)),
-    "tool": ObjectModel(tuple(_tool()), 0.08, (0.75, 0.10, 0.10, 1.0), (0.9, 1.1)),
+    "mug": ObjectModel(partial(_mug, segments=10), 0.20, (0.92, 0.92, 0.88, 1.0), (0.9, 1.1),
+                       build_visual=partial(_mug, segments=12)),
+    "bowl": ObjectModel(partial(_bowl, segments=10), 0.15, (0.85, 0.75, 0.60, 1.0), (0.85, 1.05),
+                        build_visual=partial(_bowl, segments=15)),
+    "open_box": ObjectModel(_open_box, 0.06, (0.55, 0.45, 0.30, 1.0), (0.9, 1.1)),
+    "ball": ObjectModel(_ball, 0.06, (0.95, 0.45, 0.10, 1.0), (0.6, 1.4)),
+    "flat": ObjectModel(_flat, 0.05, (0.20, 0.20, 0.22, 1.0), (0.9, 1.2)),
+    "tall": ObjectModel(_tall, 0.15, (0.62, 0.62, 0.62, 1.0), (0.85, 1.05)),
+    "tool": ObjectModel(_tool, 0.08, (0.75, 0.10, 0.10, 1.0), (0.9, 1.1)),
 }
 
 
@@ -294,22 +430,23 @@ def _shape_arrays(parts: list[Part], scale: float, centre: np.ndarray) -> tuple[
 
 
 def create_category_object(client: int, category: str, position, orientation, scale: float = 1.0,
-                           rgba: tuple[float, float, float, float] | None = None) -> int:
-    """Build one object of ``category`` as a single rigid body at ``position`` / ``orientation`` (x, y, z, w)."""
+                           rgba: tuple[float, float, float, float] | None = None, shape: int | None = None) -> int:
+    """Build one object of ``category`` as a single rigid body at ``position`` / ``orientation`` (x, y, z, w),
+    in shape variant ``shape`` (None: the canonical shape)."""
     if category not in MODELS:
         raise SceneError(f"unknown object category '{category}': use one of {', '.join(CATEGORIES + FAMILIES)} or '{SHAPE}'")
     model = MODELS[category]
-    parts = list(model.parts)
+    parts = list(model.parts(shape))
     volumes = np.array([p.volume for p in parts])
     centre = (volumes[:, None] * np.array([p.position for p in parts])).sum(0) / volumes.sum() * scale
     arrays, positions, orientations = _shape_arrays(parts, scale, centre)
     col = pybullet.createCollisionShapeArray(**arrays, collisionFramePositions=positions,
                                              collisionFrameOrientations=orientations, physicsClientId=client)
-    if model.visual_parts is not None:
-        arrays, positions, orientations = _shape_arrays(list(model.visual_parts), scale, centre)
+    if model.build_visual is not None:
+        arrays, positions, orientations = _shape_arrays(list(model.visual_parts(shape)), scale, centre)
     vis = pybullet.createVisualShapeArray(**arrays, visualFramePositions=positions,
                                           visualFrameOrientations=orientations, physicsClientId=client)
-    body = pybullet.createMultiBody(model.mass * scale ** 3, col, vis, basePosition=list(position),
+    body = pybullet.createMultiBody(model.variant_mass(shape) * scale ** 3, col, vis, basePosition=list(position),
                                     baseOrientation=list(orientation), physicsClientId=client)
     pybullet.changeVisualShape(body, -1, rgbaColor=list(rgba or model.rgba), physicsClientId=client)
     return body

@@ -1,4 +1,4 @@
-"""The randomised world: per-object colours and textures, table, light, camera pose and a real depth sensor.
+"""The randomised world: shape variants, per-object colours and textures, table, light, camera pose and a real depth sensor.
 
 The plain workcell shows each category in one colour under one camera, and
 perception tuned there learns those colours and that pixel scale. A
@@ -15,9 +15,14 @@ perception tuned there learns those colours and that pixel scale. A
 - a consumer stereo depth sensor's faults (``depth_sensor.StereoDepthModel``).
 
 ``WorldVariation.draw(seed)`` is reproducible; ``SimWorkcell(...,
-variation=...)`` builds the workcell with it. The shapes and physics are
-those of the scene: the same scene seed gives the same objects in the same
-places, only seen differently.
+variation=...)`` builds the workcell with it. A variation changes looks only;
+the randomised world's shapes come with its scene: built with
+``shape_variants`` (``build_scene_spec``, ``workcell.resolve_scene``), each
+procedural object is one of its category's shape variants (a banana's length
+and curl, a bottle's profile, a box's proportions, the animals' legs, body,
+neck and tail: ``objects.ShapeVariant``). The same scene seed gives the same
+categories, variants and places every time, but not the plain world's
+shapes, nor, where a variant settles otherwise, its places.
 """
 from __future__ import annotations
 

@@ -6,12 +6,17 @@ a sample whose objects fall off the workspace, keep moving or interpenetrate
 is re-drawn from the next seeded attempt, so the same (name, seed) always gives
 the same spec. Scene names: ``single`` (one object), ``cluttered`` (4-8 objects
 side by side, some touching), ``stacked`` (objects partly on top of others).
+With ``shape_variants`` (the randomised world's scenes) every procedural object
+also gets a shape seed, drawn from a stream of its own, so that the plain
+scenes' draws stay what they were.
 
 A scene file (JSON) lists objects, each with a ``category`` (one of CATEGORIES or FAMILIES)
 or a ``urdf`` / ``mesh`` file (category then defaults to ``shape``), a
 ``position`` [x, y] or [x, y, z] in the robot base frame (metres; without z
 the object is put down on the table), an optional ``orientation`` quaternion
-[x, y, z, w] or ``yaw`` (rad), and an optional ``scale``::
+[x, y, z, w] or ``yaw`` (rad), an optional ``scale`` and, for a procedural
+category, an optional ``shape``: the seed of its shape variant (objects.ShapeVariant;
+without it, the canonical shape)::
 
     {"objects": [{"category": "box", "position": [0.0, -0.45], "yaw": 0.3},
                  {"urdf": "pybullet_data:random_urdfs/007/007.urdf", "position": [0.08, -0.40], "scale": 0.8}]}
@@ -26,7 +31,7 @@ import difflib
 import json
 import math
 import xml.etree.ElementTree as ElementTree
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 
@@ -64,11 +69,12 @@ SETTLE_MAX_S = 2.0
 REST_LINEAR = 0.005  # m/s
 REST_ANGULAR = 0.05  # rad/s
 MAX_PENETRATION = 0.004  # m; deeper contacts between objects count as overlapping
-OBJECT_KEYS = {"category", "urdf", "mesh", "position", "orientation", "yaw", "scale"}
+OBJECT_KEYS = {"category", "urdf", "mesh", "position", "orientation", "yaw", "scale", "shape"}
 SCENE_KEYS = {"name", "seed", "objects", "description"}  # description: a note for people, not read
 MAX_SCENE_OBJECTS = 64  # more than a table holds
 MAX_SCENE_FILE_BYTES = 1 << 20
 MAX_SEED = 2**32 - 1
+SHAPE_VARIANT_STREAM = 7919  # tags the shape seeds' random stream apart from the arrangement's
 
 
 @dataclass(frozen=True)
@@ -77,6 +83,7 @@ class ObjectSpec:
 
     ``position`` may have z = None: put the object down on the table at (x, y).
     ``source`` is a URDF or mesh reference for non-procedural objects (``pybullet_data:...`` or a path).
+    ``shape`` is a procedural object's shape variant seed (None: its canonical shape).
     """
 
     category: str
@@ -85,10 +92,13 @@ class ObjectSpec:
     scale: float = 1.0
     urdf: str | None = None
     mesh: str | None = None
+    shape: int | None = None
 
     def to_json(self) -> dict:
         data: dict = {"category": self.category, "position": [v for v in self.position if v is not None],
                       "orientation": list(self.orientation), "scale": self.scale}
+        if self.shape is not None:
+            data["shape"] = self.shape
         if self.urdf:
             data["urdf"] = self.urdf
         if self.mesh:
@@ -119,7 +129,7 @@ def spawn_object(client: int, spec: ObjectSpec, base_dir: Path | None = None) ->
     elif spec.mesh:
         body = load_mesh_object(client, resolve_data_path(spec.mesh, base_dir), start, spec.orientation, spec.scale)
     else:
-        body = create_category_object(client, spec.category, start, spec.orientation, spec.scale)
+        body = create_category_object(client, spec.category, start, spec.orientation, spec.scale, shape=spec.shape)
     if z is None:
         lowest = pybullet.getAABB(body, -1, physicsClientId=client)[0][2]
         pybullet.resetBasePositionAndOrientation(body, (x, y, start[2] - lowest + DROP_CLEARANCE), spec.orientation,
@@ -134,8 +144,10 @@ def _yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
 class _Sampler:
     """Draws one candidate scene into a fresh private world (table only) and checks that it settles."""
 
-    def __init__(self, name: str, seed: int, attempt: int, category: str | None = None):
+    def __init__(self, name: str, seed: int, attempt: int, category: str | None = None, shape_variants: bool = False):
         self.rng = np.random.default_rng([seed, attempt, SCENE_NAMES.index(name)])
+        self.shape_rng = (np.random.default_rng([seed, attempt, SCENE_NAMES.index(name), SHAPE_VARIANT_STREAM])
+                          if shape_variants else None)
         self.required_category = category  # the first freely drawn object gets it (a stacked scene's first top object)
         self.target: int | None = None  # index of that object
         cfg = load_description().config["workcell"]
@@ -163,7 +175,8 @@ class _Sampler:
             return self._shape_spec(int(self.rng.integers(RANDOM_SHAPE_COUNT)), yaw)
         category = str(categories[int(self.rng.integers(len(categories)))])
         scale = float(self.rng.uniform(*MODELS[category].scale_range))
-        return ObjectSpec(category, (0.0, 0.0, None), _yaw_quaternion(yaw), round(scale, 4))
+        shape = None if self.shape_rng is None else int(self.shape_rng.integers(MAX_SEED + 1))
+        return ObjectSpec(category, (0.0, 0.0, None), _yaw_quaternion(yaw), round(scale, 4), shape=shape)
 
     def _shape_spec(self, index: int, yaw: float) -> ObjectSpec:
         """Random shape ``index``, its size drawn (add() normalises it)."""
@@ -288,8 +301,7 @@ class _Sampler:
         out = []
         for body, spec in zip(self.bodies, self.specs):
             pos, orn = pybullet.getBasePositionAndOrientation(body, physicsClientId=self.client)
-            out.append(ObjectSpec(spec.category, tuple(float(v) for v in pos), tuple(float(v) for v in orn),
-                                  spec.scale, spec.urdf, spec.mesh))
+            out.append(replace(spec, position=tuple(float(v) for v in pos), orientation=tuple(float(v) for v in orn)))
         return tuple(out)
 
 
@@ -321,18 +333,19 @@ def _draw(name: str, sampler: _Sampler) -> bool:
 
 
 @lru_cache(maxsize=64)
-def build_scene_spec(name: str, seed: int, category: str | None = None) -> SceneSpec:
+def build_scene_spec(name: str, seed: int, category: str | None = None, shape_variants: bool = False) -> SceneSpec:
     """The scene ``name`` (single / cluttered / stacked) for ``seed``, with settled object poses.
 
     With ``category``, the scene holds at least one object of that category (evaluation trials per category);
-    ``SHAPE`` asks for one of the random shapes the grasp network never trained on.
+    ``SHAPE`` asks for one of the random shapes the grasp network never trained on. With ``shape_variants``,
+    each procedural object is drawn in a shape variant of its own (the randomised world's scenes).
     """
     if name not in SCENE_NAMES:
         raise SceneError(f"unknown scene '{name}': use one of {', '.join(SCENE_NAMES)} or a scene file (.json)")
     if category is not None and category not in CATEGORIES + FAMILIES + (SHAPE,):
         raise SceneError(f"unknown category '{category}': known categories are {', '.join(CATEGORIES + FAMILIES + (SHAPE,))}")
     for attempt in range(MAX_ATTEMPTS):
-        sampler = _Sampler(name, int(seed), attempt, category)
+        sampler = _Sampler(name, int(seed), attempt, category, shape_variants)
         try:
             if _draw(name, sampler):
                 return SceneSpec(name, int(seed), sampler.resting_specs(), target=sampler.target)
@@ -425,12 +438,18 @@ def _object_from_json(item, where: str, base_dir: Path) -> ObjectSpec:
     scale = item.get("scale", 1.0)
     if not isinstance(scale, (int, float)) or isinstance(scale, bool) or not 0.05 <= scale <= 5.0:
         raise SceneError(f"{where}: 'scale' must be a number between 0.05 and 5, got {_short(scale)}")
+    shape = item.get("shape")
+    if shape is not None:
+        if urdf or mesh:
+            raise SceneError(f"{where}: 'shape' (a shape variant seed) is for the procedural categories, not a urdf / mesh")
+        if not isinstance(shape, int) or isinstance(shape, bool) or not 0 <= shape <= MAX_SEED:
+            raise SceneError(f"{where}: 'shape' must be an integer 0..{MAX_SEED} (a shape variant seed), got {_short(shape)}")
     table = load_description().config["workcell"]
     half = np.array(table["table_size"]) / 2.0
     if np.any(np.abs(np.array(position[:2]) - np.array(table["table_centre"])) > half):
         raise SceneError(f"{where}: position {position[:2]} is off the table (centre {table['table_centre']}, size {table['table_size']})")
     xyz = (position[0], position[1], position[2] if len(position) == 3 else None)
-    return ObjectSpec(category, xyz, orientation, float(scale), urdf, mesh)
+    return ObjectSpec(category, xyz, orientation, float(scale), urdf, mesh, shape)
 
 
 def scene_from_json(data, source: str, base_dir: Path) -> SceneSpec:

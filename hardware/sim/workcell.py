@@ -41,12 +41,13 @@ class SceneObject:
     spec: ObjectSpec
 
 
-def resolve_scene(scene: str | Path | SceneSpec, seed: int) -> SceneSpec:
-    """A scene name, a scene file path, or a SceneSpec -> SceneSpec."""
+def resolve_scene(scene: str | Path | SceneSpec, seed: int, shape_variants: bool = False) -> SceneSpec:
+    """A scene name, a scene file path, or a SceneSpec -> SceneSpec; ``shape_variants`` draws a named scene's
+    objects in shape variants (the randomised world's scenes), a file or a spec holds its own shapes."""
     if isinstance(scene, SceneSpec):
         return scene
     if not isinstance(scene, Path) and scene in SCENE_NAMES:
-        return build_scene_spec(str(scene), int(seed))
+        return build_scene_spec(str(scene), int(seed), shape_variants=shape_variants)
     text = str(scene)
     if isinstance(scene, Path) or text.lower().endswith(".json") or "/" in text or Path(text).is_file():
         return load_scene_file(scene)
@@ -86,7 +87,9 @@ class SimWorkcell:
                  realtime: bool = False, depth_noise: bool = True, camera_size: tuple[int, int] = (640, 480),
                  camera_position=None, camera_look_at=None, camera_up=None, variation=None):
         """``camera_position`` / ``camera_look_at`` / ``camera_up`` (base frame, m) override the [camera] config pose;
-        ``variation`` (hardware.sim.randomised.WorldVariation) dresses the scene and places the camera instead."""
+        ``variation`` (hardware.sim.randomised.WorldVariation) dresses the scene and places the camera instead.
+        A variation changes looks only: the randomised world's shape variants come with its scene
+        (``resolve_scene(..., shape_variants=True)``)."""
         self.scene = resolve_scene(scene, seed)
         self.seed = int(seed)
         self.description = load_description()

@@ -15,9 +15,10 @@ object of category ``CATEGORIES[i % 10]`` as the evaluation's scenes do (in a
 stacked scene it is the first object laid on a support): a set that shows
 every category on top of another as often as the others, where the mixed
 scenes show the rarest (horse) on a support least. With ``world="randomised"``
-every image is seen in its own ``WorldVariation`` (drawn from its scene seed):
-random colours and textures, table, light and camera pose, so that the
-detector has to learn the categories' shapes. Output folder (outside git):
+every image's scene holds its objects in shape variants and is seen in its own
+``WorldVariation`` (drawn from its scene seed): random colours and textures,
+table, light and camera pose, so that the detector has to learn the
+categories' shapes rather than one toy's. Output folder (outside git):
 
     dataset.json        format, classes, image size, generator parameters,
                         per image {file, scene, seed, boxes [[u0, v0, u1, v1]], labels}, splits
@@ -49,7 +50,7 @@ class RenderConfig:
     min_pixels: int = 150  # visible pixels at camera resolution for an object to be labelled
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
     per_category: bool = False  # image i holds category CATEGORIES[i % 10]
-    world: str = "plain"  # "randomised": each image in the WorldVariation of its scene seed (hardware.sim.randomised)
+    world: str = "plain"  # "randomised": shape variants, each image in the WorldVariation of its scene seed (hardware.sim.randomised)
 
 
 def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) -> tuple[list[list[float]], list[int]]:
@@ -73,11 +74,12 @@ def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, catego
     from hardware.sim import build_scene_spec
     from hardware.sim.randomised import WorldVariation
 
+    randomised = world == "randomised"
     for attempt in range(RESEED_ATTEMPTS):
         scene_seed = seed + attempt * RESEED_STRIDE
         try:
-            spec = scene if category is None else build_scene_spec(scene, scene_seed, category=category)
-            variation = WorldVariation.draw(scene_seed) if world == "randomised" else None
+            spec = build_scene_spec(scene, scene_seed, category=category, shape_variants=randomised)
+            variation = WorldVariation.draw(scene_seed) if randomised else None
             with workcell_class(scene=spec, seed=scene_seed, depth_noise=False, variation=variation) as cell:
                 frame = cell.robot.camera.capture()
                 boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)

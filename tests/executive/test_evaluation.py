@@ -191,7 +191,7 @@ def test_resume_keeps_the_trials_of_a_run_of_other_size_by_their_seeds(tmp_path)
     assert data["meta"]["resumed_trials"] == 2
 
 
-def test_a_randomised_world_trial_sees_the_same_scene_otherwise_and_is_journalled_apart():
+def test_a_randomised_world_trial_keeps_the_plain_trials_seeds_and_is_journalled_apart():
     from executive.evaluation import trial_result
 
     plain = trial_specs(("single",), ("click",), ("box",), trials=1, seed=0, corrections=(True,))

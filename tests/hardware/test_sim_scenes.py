@@ -90,6 +90,11 @@ def test_scene_file_round_trip(tmp_path):
     ({"objects": [{"category": "box", "position": [0, "x"]}]}, "'position' must be"),
     ({"objects": [{"category": "box", "position": [3.0, -0.45]}]}, "off the table"),
     ({"objects": [{"category": "box", "position": [0, -0.45], "colour": "red"}]}, "unknown key(s) colour"),
+    ({"objects": [{"category": "box", "position": [0, -0.45], "shape": -1}]}, "'shape' must be an integer 0..4294967295"),
+    ({"objects": [{"category": "box", "position": [0, -0.45], "shape": True}]}, "'shape' must be an integer"),
+    ({"objects": [{"category": "box", "position": [0, -0.45], "shape": 2.5}]}, "'shape' must be an integer"),
+    ({"objects": [{"urdf": "pybullet_data:random_urdfs/005/005.urdf", "position": [0, -0.45], "shape": 3}]},
+     "'shape' (a shape variant seed) is for the procedural categories"),
     ({"objects": []}, "non-empty 'objects' list"),
 ])
 def test_bad_scene_files_fail_with_one_line(tmp_path, content, expected):
