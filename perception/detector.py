@@ -17,6 +17,11 @@ torch-pruning's dependency graph can prune them (``perception.training.pruning``
 Inference: letterbox the RGB image into the network's input size (scaled,
 padded at the right/bottom), decode every cell, keep scores above a threshold,
 class-wise non-maximum suppression, map boxes back to camera pixels.
+
+Weights whose metadata lists a fourth input channel, ``height_mm``, also see
+every pixel's height above the table (``height_image``, from the frame's depth,
+intrinsics and camera pose): the shape of what lies there whatever its colour,
+which RGB alone leaves to be guessed when objects come in any colour.
 """
 from __future__ import annotations
 
@@ -33,6 +38,7 @@ from torch import nn
 
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
+from perception.lift import heights_above_table
 
 # The paper's ten object categories (same order as hardware.sim.CATEGORIES; the
 # detector's class index is the position in this tuple).
@@ -42,6 +48,9 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "detector.pt"
 WEIGHTS_FORMAT = "grasp-executive-detector/1"
 STRIDES = (8, 16, 32)
 PAD_VALUE = 114  # grey padding of the letterbox, as YOLO uses
+RGB_CHANNELS = ("R", "G", "B")
+HEIGHT_CHANNEL = "height_mm"
+HEIGHT_LEVEL_M = 0.001  # one uint8 level of the height channel: 0-255 mm covers a toy stacked on a box
 # A category the user names is looked for down to this score (Detector.find): a target lying on another
 # object often scores low, and a user names what is in view far more often than what is not (the price, a box
 # for an absent category a little more often, is measured in docs/results.md). Weights metadata may set its
@@ -77,6 +86,7 @@ class DetectorConfig:
     head_width: int = 24
     input_size: tuple[int, int] = (256, 192)  # (width, height), multiples of 32: 0.4 x the 640x480 camera
     num_classes: int = len(CATEGORIES)
+    channels: tuple[str, ...] = RGB_CHANNELS  # RGB_CHANNELS, or RGB_CHANNELS + (HEIGHT_CHANNEL,)
 
 
 # ---------------------------------------------------------------- network
@@ -164,7 +174,7 @@ class DetectorNet(nn.Module):
     def __init__(self, config: DetectorConfig = DetectorConfig()):
         super().__init__()
         c0, c1, c2, c3, c4 = config.widths
-        self.stem = Conv(3, c0, 3, 2)
+        self.stem = Conv(len(config.channels), c0, 3, 2)
         self.stage1 = nn.Sequential(Conv(c0, c1, 3, 2), C2f(c1, c1))
         self.stage2 = nn.Sequential(Conv(c1, c2, 3, 2), C2f(c2, c2))
         self.stage3 = nn.Sequential(Conv(c2, c3, 3, 2), C2f(c3, c3))
@@ -285,21 +295,59 @@ def decode(
 # ---------------------------------------------------------------- pre-processing
 
 
-def letterbox(rgb: np.ndarray, input_size: tuple[int, int]) -> tuple[np.ndarray, float]:
-    """Scale an HxWx3 image to fit (width, height) keeping its aspect, pad right/bottom; returns (image, scale)."""
+def letterbox_size(shape: tuple[int, ...], input_size: tuple[int, int]) -> tuple[tuple[int, int], float]:
+    """The (width, height) an image of ``shape`` (H, W, ...) is scaled to inside ``input_size``, and the scale."""
     in_w, in_h = input_size
-    h, w = rgb.shape[:2]
+    h, w = shape[:2]
     scale = min(in_w / w, in_h / h)
-    new_w, new_h = max(1, round(w * scale)), max(1, round(h * scale))
-    interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
-    resized = cv2.resize(rgb, (new_w, new_h), interpolation=interpolation)
-    out = np.full((in_h, in_w, 3), PAD_VALUE, dtype=np.uint8)
-    out[:new_h, :new_w] = resized
+    return (max(1, round(w * scale)), max(1, round(h * scale))), scale
+
+
+def letterbox(image: np.ndarray, input_size: tuple[int, int], pad: int = PAD_VALUE,
+              interpolation: int | None = None) -> tuple[np.ndarray, float]:
+    """Scale an HxW(xC) uint8 image to fit (width, height) keeping its aspect, pad right/bottom with ``pad``;
+    returns (image, scale). ``interpolation`` defaults to area averaging down, linear up."""
+    (new_w, new_h), scale = letterbox_size(image.shape, input_size)
+    if interpolation is None:
+        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+    resized = cv2.resize(image, (new_w, new_h), interpolation=interpolation)
+    out = np.full((input_size[1], input_size[0]) + image.shape[2:], pad, dtype=np.uint8)
+    out[:new_h, :new_w] = resized.reshape(new_h, new_w, *image.shape[2:])
     return out, scale
 
 
+def height_image(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """uint8 (h, w) at ``size`` (w, h): the height above the table plane (base z = 0) in ``HEIGHT_LEVEL_M``
+    levels, 0 where the depth is missing, from the depth sampled at that size (nearest pixel, so no height is
+    an average across an object's edge; and 16x fewer pixels than the camera's cost under a millisecond)."""
+    depth = np.asarray(depth, dtype=np.float32)
+    w, h = size
+    sx, sy = w / depth.shape[1], h / depth.shape[0]
+    small = cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
+    K_small = np.array([[K[0, 0] * sx, 0.0, (K[0, 2] + 0.5) * sx - 0.5],
+                        [0.0, K[1, 1] * sy, (K[1, 2] + 0.5) * sy - 0.5], [0.0, 0.0, 1.0]])
+    heights = heights_above_table(small, K_small, T_base_camera)
+    return np.clip(np.nan_to_num(heights / HEIGHT_LEVEL_M, nan=0.0), 0, 255).round().astype(np.uint8)
+
+
+def model_input(frame: RGBDFrame, input_size: tuple[int, int], channels: tuple[str, ...] = RGB_CHANNELS) -> tuple[np.ndarray, float]:
+    """The letterboxed network input of a frame (in_h, in_w, len(channels)) uint8, and its scale."""
+    rgb = _rgb_of(frame)
+    boxed, scale = letterbox(rgb, input_size)
+    if tuple(channels) == RGB_CHANNELS:
+        return boxed, scale
+    depth = np.asarray(frame.depth)
+    if depth.shape != rgb.shape[:2]:
+        raise PerceptionError(PerceptionReason.BAD_FRAME, f"the detector's height channel needs depth of the RGB image's size "
+                                                          f"{rgb.shape[:2]}, got {depth.shape}")
+    (new_w, new_h), _ = letterbox_size(rgb.shape, input_size)
+    height = np.zeros(boxed.shape[:2], np.uint8)  # the padding is table level
+    height[:new_h, :new_w] = height_image(depth, frame.K, frame.T_base_camera, (new_w, new_h))
+    return np.dstack((boxed, height)), scale
+
+
 def to_tensor(images: np.ndarray) -> torch.Tensor:
-    """uint8 (B, H, W, 3) RGB -> float (B, 3, H, W) in [0, 1]."""
+    """uint8 (B, H, W, C) -> float (B, C, H, W) in [0, 1]."""
     return torch.from_numpy(np.ascontiguousarray(images)).permute(0, 3, 1, 2).float().div_(255.0)
 
 
@@ -363,12 +411,17 @@ def load_network(path: Path) -> tuple[DetectorNet, dict]:
         raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{meta_path} lacks {', '.join(missing)}; it is written together with the weights")
     if list(state["classes"]) != list(metadata["classes"]):
         raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{path} and {meta_path.name} list different classes; they do not belong together")
+    channels = tuple(metadata.get("input_channels", RGB_CHANNELS))
+    if channels not in (RGB_CHANNELS, RGB_CHANNELS + (HEIGHT_CHANNEL,)):
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"{meta_path} lists input channels {list(channels)}; the detector "
+                                                            f"reads {list(RGB_CHANNELS)}, optionally with {HEIGHT_CHANNEL!r}")
     arch = metadata.get("architecture", {})
     config = DetectorConfig(
         widths=tuple(arch.get("widths", DetectorConfig.widths)),
         head_width=int(arch.get("head_width", DetectorConfig.head_width)),
         input_size=tuple(metadata["input_size"]),
         num_classes=len(state["classes"]),
+        channels=channels,
     )
     model = DetectorNet(config)
     conform_to_state_dict(model, state["state_dict"])
@@ -404,6 +457,7 @@ class Detector:
         self.iou_threshold = float(iou_threshold)
         self.search_threshold = float(search_threshold)
         self.metadata = metadata or {}
+        self.channels = tuple(self.metadata.get("input_channels", RGB_CHANNELS))
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> "Detector":
@@ -424,14 +478,12 @@ class Detector:
         )
 
     @torch.no_grad()
-    def _cells(self, images: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, float]]:
-        """Per image: every cell's box (A, 4) in letterbox pixels, its class probabilities (A, C), its centre
-        (A, 2) in letterbox pixels, the letterbox scale."""
-        boxed = [letterbox(img, self.input_size) for img in images]
-        boxes, logits, points = flatten_outputs(self.model(to_tensor(np.stack([b for b, _ in boxed]))))
-        probabilities = torch.sigmoid(logits).numpy()
-        return [(img_boxes, img_probs, points.numpy(), scale)
-                for (_, scale), img_boxes, img_probs in zip(boxed, boxes.numpy(), probabilities)]
+    def _cells(self, frame: RGBDFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Every cell's box (A, 4) in letterbox pixels, its class probabilities (A, C), its centre (A, 2) in
+        letterbox pixels, the letterbox scale."""
+        boxed, scale = model_input(frame, self.input_size, self.channels)
+        boxes, logits, points = flatten_outputs(self.model(to_tensor(boxed[None])))
+        return boxes[0].numpy(), torch.sigmoid(logits[0]).numpy(), points.numpy(), scale
 
     @staticmethod
     def _in_image(boxes: np.ndarray, scale: float, image: np.ndarray) -> np.ndarray:
@@ -441,18 +493,11 @@ class Detector:
         boxes[:, [1, 3]] = np.clip(boxes[:, [1, 3]], 0, h)
         return boxes
 
-    def predict_images(self, images: list[np.ndarray], conf_threshold: float | None = None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-        """Run on RGB uint8 images (any size); per image (boxes (N, 4) in that image's pixels, scores, class ids)."""
-        threshold = self.conf_threshold if conf_threshold is None else conf_threshold
-        results = []
-        for img, (cell_boxes, probabilities, _, scale) in zip(images, self._cells(images)):
-            kept_boxes, scores, class_ids = decode(cell_boxes, probabilities, threshold, self.iou_threshold)
-            results.append((self._in_image(kept_boxes, scale, img), scores, class_ids))
-        return results
-
     def detect(self, frame: RGBDFrame) -> list[Detection]:
-        """Objects of the known categories in the frame's RGB image, highest confidence first."""
-        return self._detections(*self.predict_images([_rgb_of(frame)])[0])
+        """Objects of the known categories in the frame, highest confidence first."""
+        cell_boxes, probabilities, _, scale = self._cells(frame)
+        boxes, scores, class_ids = decode(cell_boxes, probabilities, self.conf_threshold, self.iou_threshold)
+        return self._detections(self._in_image(boxes, scale, frame.rgb), scores, class_ids)
 
     def _detections(self, boxes: np.ndarray, scores: np.ndarray, class_ids: np.ndarray) -> list[Detection]:
         return [
@@ -468,8 +513,8 @@ class Detector:
         that category alone, if its score reaches ``search_threshold``. A target lying on another object
         (a horse on a box) often scores below the detection threshold, or below the object it lies on.
         """
-        rgb = _rgb_of(frame)
-        cell_boxes, probabilities, points, scale = self._cells([rgb])[0]
+        rgb = frame.rgb
+        cell_boxes, probabilities, points, scale = self._cells(frame)
         boxes, scores, class_ids = decode(cell_boxes, probabilities, self.conf_threshold, self.iou_threshold)
         try:
             found = find_category(self._detections(self._in_image(boxes, scale, rgb), scores, class_ids), category)

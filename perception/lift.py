@@ -109,6 +109,26 @@ def back_project(frame: RGBDFrame, u, v, depth) -> np.ndarray:
     return camera @ frame.T_base_camera[:3, :3].T + frame.T_base_camera[:3, 3]
 
 
+def heights_above_table(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray) -> np.ndarray:
+    """Height (m above the table, base z) of the surface seen at every pixel; NaN where depth is missing.
+
+    Single-pixel noise is removed with a 3x3 median so that label geometry does
+    not follow sensor speckle.
+    """
+    d = np.asarray(depth, dtype=np.float32).copy()
+    valid = np.isfinite(d) & (d > 0)
+    d[~valid] = 0.0
+    d = cv2.medianBlur(d, 3)
+    h, w = d.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    x = (u - K[0, 2]) / K[0, 0] * d
+    y = (v - K[1, 2]) / K[1, 1] * d
+    R, t = T_base_camera[:3, :3], T_base_camera[:3, 3]
+    z = R[2, 0] * x + R[2, 1] * y + R[2, 2] * d + t[2]
+    z[d <= 0] = np.nan
+    return z.astype(np.float32)
+
+
 def pixel_ray_depth_at_height(u: float, v: float, height: float, K: np.ndarray, T_base_camera: np.ndarray) -> float:
     """Camera depth (m along the optical axis) where the ray through pixel (u, v) meets the plane z = height."""
     ray_cam = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])

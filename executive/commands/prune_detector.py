@@ -30,7 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception.detector import save_weights
+    from perception.detector import RGB_CHANNELS, save_weights
     from perception.training.detector_training import TrainConfig, evaluate, load_dataset, load_for_training
     from perception.errors import PerceptionError
     from perception.training.pruning import PruneConfig, format_table, prune_detector
@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
     arguments.check_device(args)
     try:
         model, metadata = load_for_training(args.weights)
-        data = load_dataset(args.data, tuple(metadata["input_size"]))
+        data = load_dataset(args.data, tuple(metadata["input_size"]), tuple(metadata.get("input_channels", RGB_CHANNELS)))
     except PerceptionError as exc:
         raise UserError(str(exc)) from exc
     config = PruneConfig(ratio=args.ratio, steps=args.steps, tolerance=args.tolerance,

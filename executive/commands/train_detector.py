@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
                         help="with --generate: plain, or every image in its own randomised world (colours, textures, "
                              "table, light, camera pose: hardware/sim/randomised.py) (default plain)")
+    parser.add_argument("--height", action="store_true",
+                        help="with --generate: also render each image's height channel (mm above the table, from the "
+                             "noisy sensor depth); to train: a network that reads it (an RGB --init gains it with zero weights)")
     arguments.add_sharding(parser)
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="fine-tune these detector weights (pruned or not; their shapes and input size kept) instead of training a new network")
@@ -54,10 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from perception.detector import DetectorConfig, DetectorNet, save_weights
+    from perception.detector import HEIGHT_CHANNEL, RGB_CHANNELS, DetectorConfig, DetectorNet, save_weights
     from perception.training.detector_data import RenderConfig, render_dataset
     from perception.training.detector_training import (
-        TrainConfig, combine_datasets, data_commands, evaluate, load_dataset, load_for_training, metadata_for, train,
+        TrainConfig, add_height_channel, combine_datasets, data_commands, evaluate, load_dataset, load_for_training, metadata_for,
+        train,
     )
     from perception.errors import PerceptionError
 
@@ -71,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         if len(args.data) != 1:
             raise UserError("--generate renders into one --data folder; give one")
         config = RenderConfig(n_images=args.generate, seed=args.seed, scenes=tuple(args.scenes), per_category=args.per_category,
-                              world=args.world)
+                              world=args.world, heights=args.height)
         if args.ray:
             from executive.cluster import render_shards
 
@@ -81,14 +85,19 @@ def run(args: argparse.Namespace) -> int:
         return 0
 
     out = Path(args.out)
-    net_config = DetectorConfig(input_size=args.input_size)
+    channels = RGB_CHANNELS + (HEIGHT_CHANNEL,) if args.height else RGB_CHANNELS
+    net_config = DetectorConfig(input_size=args.input_size, channels=channels)
     try:
         if args.init is None:
             model = DetectorNet(net_config)
         else:
             model, init_metadata = load_for_training(args.init)
-            net_config = DetectorConfig(input_size=tuple(init_metadata["input_size"]))
-        data = combine_datasets([load_dataset(folder, net_config.input_size) for folder in args.data])
+            init_channels = tuple(init_metadata.get("input_channels", RGB_CHANNELS))
+            if args.height and init_channels == RGB_CHANNELS:
+                add_height_channel(model)
+            channels = channels if args.height else init_channels
+            net_config = DetectorConfig(input_size=tuple(init_metadata["input_size"]), channels=channels)
+        data = combine_datasets([load_dataset(folder, net_config.input_size, channels) for folder in args.data])
     except PerceptionError as exc:
         raise UserError(str(exc)) from exc
     train_config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, seed=args.seed, threads=args.threads,
@@ -109,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
     else:  # the fine-tuned weights keep the history of the ones they started from (training, pruning)
         earlier = list(init_metadata.get("commands", []))
         commands = earlier + [c for c in data_commands(data) if c not in earlier] + [_command_line()]
-        metadata = {**init_metadata, "data": data.info, "fine_tuning": {**training, "init": str(args.init)},
+        metadata = {**init_metadata, "input_channels": list(channels), "data": data.info,
+                    "fine_tuning": {**training, "init": str(args.init)},
                     "metrics": metrics, "commands": commands}
     save_weights(ema_model, out, metadata)
     print(f"wrote {out} and {out.with_suffix('.json')}")

@@ -17,11 +17,14 @@ every category on top of another as often as the others, where the mixed
 scenes show the rarest (horse) on a support least. With ``world="randomised"``
 every image is seen in its own ``WorldVariation`` (drawn from its scene seed):
 random colours and textures, table, light and camera pose, so that the
-detector has to learn the categories' shapes. Output folder (outside git):
+detector has to learn the categories' shapes. With ``heights`` every image also
+gets its height channel (``perception.detector.height_image``) from the depth of
+the sensor the executive sees (noise and faults on). Output folder (outside git):
 
     dataset.json        format, classes, image size, generator parameters,
                         per image {file, scene, seed, boxes [[u0, v0, u1, v1]], labels}, splits
     images/NNNNN.png    RGB, resized from the camera resolution to ``image_size``
+    heights/NNNNN.png   with ``heights``: the height channel at ``image_size`` (uint8, mm above the table)
 """
 from __future__ import annotations
 
@@ -33,7 +36,7 @@ from typing import Callable
 import cv2
 import numpy as np
 
-from perception.detector import CATEGORIES
+from perception.detector import CATEGORIES, height_image
 
 DATA_FORMAT = "grasp-executive-detector-data/1"
 RESEED_ATTEMPTS = 5
@@ -50,6 +53,7 @@ class RenderConfig:
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
     per_category: bool = False  # image i holds category CATEGORIES[i % 10]
     world: str = "plain"  # "randomised": each image in the WorldVariation of its scene seed (hardware.sim.randomised)
+    heights: bool = False  # also write each image's height channel
 
 
 def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) -> tuple[list[list[float]], list[int]]:
@@ -67,7 +71,7 @@ def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) 
 
 
 def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None,
-                  world: str = "plain"):
+                  world: str = "plain", depth_noise: bool = False):
     """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
     from hardware.errors import SceneError
     from hardware.sim import build_scene_spec
@@ -78,7 +82,7 @@ def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, catego
         try:
             spec = scene if category is None else build_scene_spec(scene, scene_seed, category=category)
             variation = WorldVariation.draw(scene_seed) if world == "randomised" else None
-            with workcell_class(scene=spec, seed=scene_seed, depth_noise=False, variation=variation) as cell:
+            with workcell_class(scene=spec, seed=scene_seed, depth_noise=depth_noise, variation=variation) as cell:
                 frame = cell.robot.camera.capture()
                 boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)
             return frame, boxes, labels, scene_seed
@@ -111,6 +115,8 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
 
     folder = Path(folder)
     (folder / "images").mkdir(parents=True, exist_ok=True)
+    if config.heights:
+        (folder / "heights").mkdir(exist_ok=True)
     journal = folder / ("partial.jsonl" if shard[1] == 1 else f"partial.{shard[0]}-of-{shard[1]}.jsonl")
     done = {}
     # A shard needs only its own images (and those of an unsharded run); the indexing pass needs every shard's.
@@ -127,7 +133,7 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
             scene = config.scenes[i % len(config.scenes)]
             category = CATEGORIES[i % len(CATEGORIES)] if config.per_category else None
             frame, boxes, labels, scene_seed = _render_scene(SimWorkcell, scene, config.seed * 100000 + i, config.min_pixels, category,
-                                                            config.world)
+                                                            config.world, depth_noise=config.heights)
             h, w = frame.rgb.shape[:2]
             sx, sy = config.image_size[0] / w, config.image_size[1] / h
             image = cv2.resize(frame.rgb, config.image_size, interpolation=cv2.INTER_AREA)
@@ -137,6 +143,9 @@ def render_dataset(folder: str | Path, config: RenderConfig = RenderConfig(), lo
                 "index": i, "file": name, "scene": scene, "seed": scene_seed, "camera_size": [w, h],
                 "boxes": [[b[0] * sx, b[1] * sy, b[2] * sx, b[3] * sy] for b in boxes], "labels": labels,
             }
+            if config.heights:
+                entry["height_file"] = f"heights/{i:05d}.png"
+                cv2.imwrite(str(folder / entry["height_file"]), height_image(frame.depth, frame.K, frame.T_base_camera, config.image_size))
             out.write(json.dumps(entry) + "\n")
             out.flush()
             done[i] = entry

@@ -12,6 +12,10 @@
   by the targets and normalised by their sum.
 - Augmentation: horizontal and vertical flips (the camera looks straight
   down, so both are plausible views), HSV jitter, small random scale and shift.
+  A height channel (``perception.detector.HEIGHT_CHANNEL``) moves with the
+  image and keeps its values: colour jitter is for the colours.
+- A network trained on RGB gains the height channel (``add_height_channel``)
+  with zero weights on it, so it starts as the RGB network it was.
 - Optimiser: AdamW, linear warm-up then cosine decay, an exponential moving
   average of the weights (what is evaluated and saved).
 - Checkpoints after every epoch (resume continues at the next epoch); one JSON
@@ -36,6 +40,9 @@ from torch import nn
 
 from perception.detector import (
     CATEGORIES,
+    HEIGHT_CHANNEL,
+    PAD_VALUE,
+    RGB_CHANNELS,
     SEARCH_THRESHOLD,
     DetectorConfig,
     DetectorNet,
@@ -75,8 +82,9 @@ class DetectionData:
         return list(self.splits.get(split, []))
 
 
-def load_dataset(folder: str | Path, input_size: tuple[int, int]) -> DetectionData:
-    """Read a detector data folder and letterbox every image into ``input_size`` once."""
+def load_dataset(folder: str | Path, input_size: tuple[int, int], channels: tuple[str, ...] = RGB_CHANNELS) -> DetectionData:
+    """Read a detector data folder and letterbox every image (with its height channel when ``channels`` holds
+    it) into ``input_size`` once."""
     folder = Path(folder)
     index = folder / "dataset.json"
     if not index.is_file():
@@ -94,12 +102,25 @@ def load_dataset(folder: str | Path, input_size: tuple[int, int]) -> DetectionDa
         if bgr is None:
             raise PerceptionError(PerceptionReason.BAD_DATA, f"image {path} listed in {index} could not be read")
         boxed, scale = letterbox(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), input_size)
+        if HEIGHT_CHANNEL in channels:
+            boxed = np.dstack((boxed, _letterboxed_height(folder, entry, index, input_size)))
         images.append(boxed)
         boxes.append(np.asarray(entry["boxes"], dtype=np.float32).reshape(-1, 4) * scale)
         labels.append(np.asarray(entry["labels"], dtype=np.int64).reshape(-1))
     splits = {name: list(ids) for name, ids in info["splits"].items()}
     summary = {k: v for k, v in info.items() if k not in ("images", "splits")}
     return DetectionData(images, boxes, labels, splits, classes, tuple(input_size), summary)
+
+
+def _letterboxed_height(folder: Path, entry: dict, index: Path, input_size: tuple[int, int]) -> np.ndarray:
+    if "height_file" not in entry:
+        raise PerceptionError(PerceptionReason.BAD_DATA, f"{index} has no height channel; render the data set with "
+                                                         f"`executive train-detector --generate N --height --data {folder}`")
+    height = cv2.imread(str(folder / entry["height_file"]), cv2.IMREAD_GRAYSCALE)
+    if height is None:
+        raise PerceptionError(PerceptionReason.BAD_DATA, f"height image {folder / entry['height_file']} listed in {index} could not be read")
+    # Nearest, as the executive samples its depth: an edge's height is one surface's, never an average.
+    return letterbox(height, input_size, pad=0, interpolation=cv2.INTER_NEAREST)[0]
 
 
 def combine_datasets(sets: list[DetectionData]) -> DetectionData:
@@ -144,7 +165,8 @@ def augment(image: np.ndarray, boxes: np.ndarray, labels: np.ndarray, rng: np.ra
     centre = np.array([w / 2, h / 2])
     offset = centre - scale * centre + shift
     matrix = np.array([[scale, 0, offset[0]], [0, scale, offset[1]]], dtype=np.float32)
-    image = cv2.warpAffine(image, matrix, (w, h), flags=cv2.INTER_LINEAR, borderValue=(114, 114, 114))
+    border = (PAD_VALUE,) * 3 + (0,) * (image.shape[2] - 3)  # the height channel's padding is table level
+    image = cv2.warpAffine(image, matrix, (w, h), flags=cv2.INTER_LINEAR, borderValue=border)
     moved = boxes * scale + np.tile(offset, 2)
     clipped = moved.copy()
     clipped[:, [0, 2]] = clipped[:, [0, 2]].clip(0, w)
@@ -153,7 +175,11 @@ def augment(image: np.ndarray, boxes: np.ndarray, labels: np.ndarray, rng: np.ra
     kept_area = np.prod(np.clip(clipped[:, 2:] - clipped[:, :2], 0, None), axis=1)
     keep = (kept_area > 0.4 * np.maximum(area, 1e-6)) & np.all(clipped[:, 2:] - clipped[:, :2] > 2, axis=1)
 
-    return recolour(image, rng), clipped[keep].astype(np.float32), labels[keep]
+    if image.shape[2] > 3:
+        image = np.dstack((recolour(np.ascontiguousarray(image[:, :, :3]), rng), image[:, :, 3:]))
+    else:
+        image = recolour(image, rng)
+    return image, clipped[keep].astype(np.float32), labels[keep]
 
 
 def recolour(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -178,7 +204,7 @@ def recolour(image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 
 
 def collate(samples):
-    """(image, boxes, labels) samples -> images (B, 3, H, W), boxes (B, M, 4), labels (B, M), valid mask (B, M)."""
+    """(image, boxes, labels) samples -> images (B, C, H, W), boxes (B, M, 4), labels (B, M), valid mask (B, M)."""
     m = max(1, max(len(b) for _, b, _ in samples))
     boxes = torch.zeros(len(samples), m, 4)
     labels = torch.zeros(len(samples), m, dtype=torch.long)
@@ -502,6 +528,7 @@ def metadata_for(model: nn.Module, data: DetectionData, config: DetectorConfig, 
     return {
         "classes": list(data.classes),
         "input_size": list(data.input_size),
+        "input_channels": list(config.channels),
         "architecture": {
             "type": "YOLOv8-style anchor-free, decoupled head, strides 8/16/32 (perception.detector.DetectorNet)",
             "widths": list(config.widths),
@@ -521,3 +548,15 @@ def load_for_training(path: Path) -> tuple[nn.Module, dict]:
     model.train()
     return model, metadata
 
+
+def add_height_channel(model: DetectorNet) -> None:
+    """Give an RGB network's first convolution a height input with zero weights: its outputs are unchanged
+    until training teaches it what heights mean."""
+    conv = model.stem.conv
+    if conv.in_channels != len(RGB_CHANNELS):
+        raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"the network already reads {conv.in_channels} input channels")
+    widened = nn.Conv2d(conv.in_channels + 1, conv.out_channels, conv.kernel_size, conv.stride, conv.padding, bias=False)
+    with torch.no_grad():
+        widened.weight.zero_()
+        widened.weight[:, : conv.in_channels] = conv.weight
+    model.stem.conv = widened

@@ -47,7 +47,7 @@ import numpy as np
 
 from hardware.sim.scenes import HELD_OUT_SHAPE_EVERY
 from perception.errors import PerceptionError, PerceptionReason
-from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp, pixel_ray_depth_at_height
+from perception.lift import SUPPORT_NOISE, LiftParams, heights_above_table, lift_grasp, pixel_ray_depth_at_height
 from perception.types import Grasp2D
 
 
@@ -92,26 +92,6 @@ class GraspLabel:
 
     def jacquard_line(self) -> str:
         return f"{self.u:.2f};{self.v:.2f};{math.degrees(self.angle):.2f};{self.opening_px:.2f};{self.jaw_px:.2f}"
-
-
-def heights_above_table(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray) -> np.ndarray:
-    """Height (m above the table, base z) of the surface seen at every pixel; NaN where depth is missing.
-
-    Single-pixel noise is removed with a 3x3 median so that label geometry does
-    not follow sensor speckle.
-    """
-    d = np.asarray(depth, dtype=np.float32).copy()
-    valid = np.isfinite(d) & (d > 0)
-    d[~valid] = 0.0
-    d = cv2.medianBlur(d, 3)
-    h, w = d.shape
-    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
-    x = (u - K[0, 2]) / K[0, 0] * d
-    y = (v - K[1, 2]) / K[1, 1] * d
-    R, t = T_base_camera[:3, :3], T_base_camera[:3, 3]
-    z = R[2, 0] * x + R[2, 1] * y + R[2, 2] * d + t[2]
-    z[d <= 0] = np.nan
-    return z.astype(np.float32)
 
 
 def _sample(image: np.ndarray, u: np.ndarray, v: np.ndarray, outside):

@@ -44,7 +44,7 @@ class PruneConfig:
 
 
 def count_macs_and_params(model: nn.Module, input_size: tuple[int, int]) -> tuple[int, int]:
-    example = torch.zeros(1, 3, input_size[1], input_size[0])
+    example = torch.zeros(1, model.stem.conv.in_channels, input_size[1], input_size[0])
     macs, params = tp.utils.count_ops_and_params(model, example)
     return int(macs), int(params)
 
@@ -60,7 +60,7 @@ def measure_fps(models: list[nn.Module], input_size: tuple[int, int], threads: i
     previous = torch.get_num_threads()
     torch.set_num_threads(threads)
     modes = [m.training for m in models]
-    x = torch.rand(1, 3, input_size[1], input_size[0])
+    x = torch.rand(1, models[0].stem.conv.in_channels, input_size[1], input_size[0])
     times: list[list[float]] = [[] for _ in models]
     try:
         for m in models:
@@ -85,7 +85,7 @@ def prune_step(model: nn.Module, input_size: tuple[int, int], done_ratio: float,
     step_ratio = 1.0 - (1.0 - target_ratio) / (1.0 - done_ratio)
     for p in model.parameters():  # torch-pruning leaves frozen parameters alone; an EMA copy is frozen
         p.requires_grad_(True)
-    example = torch.zeros(1, 3, input_size[1], input_size[0])
+    example = torch.zeros(1, model.stem.conv.in_channels, input_size[1], input_size[0])
     pruner = tp.pruner.GroupNormPruner(
         model,
         example,

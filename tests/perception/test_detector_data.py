@@ -41,3 +41,15 @@ def test_a_folder_whose_images_are_all_rendered_is_indexed_again_without_renderi
     (tmp_path / "dataset.json").unlink()
     again = render_dataset(tmp_path, config, log=lambda s: None)
     assert again["images"] == first["images"] and again["generator"]["camera_size"] == [640, 480]
+
+
+def test_a_set_with_heights_stores_the_noisy_sensors_height_of_each_labelled_object(tmp_path):
+    import cv2
+
+    index = render_dataset(tmp_path, RenderConfig(n_images=2, seed=7, scenes=("single",), heights=True), log=lambda s: None)
+    for entry in index["images"]:
+        heights = cv2.imread(str(tmp_path / entry["height_file"]), cv2.IMREAD_GRAYSCALE)
+        assert heights.shape == (240, 320)
+        u0, v0, u1, v1 = (int(round(x)) for x in entry["boxes"][0])
+        assert np.percentile(heights[v0:v1, u0:u1], 90) >= 15  # every category stands 1.5 cm or more off the table
+        assert np.median(heights) <= 2  # the table

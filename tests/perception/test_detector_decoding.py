@@ -149,8 +149,8 @@ class _FixedCells(Detector):
         centres = (boxes[:, :2] + boxes[:, 2:]) / 2
         self._fixed = (boxes, np.asarray(probabilities, np.float32), centres, 1.0)
 
-    def _cells(self, images):
-        return [self._fixed]
+    def _cells(self, frame):
+        return self._fixed
 
 
 def _probabilities(**scores):

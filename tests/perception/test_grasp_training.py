@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 import torch
 
+from perception.lift import heights_above_table
 from perception.training.datasets import read_jacquard_grasps
 from perception.training.grasp_data import (
     GeneratorParams,
     LabelParams,
     generate_dataset,
-    heights_above_table,
     label_object,
     list_images,
     read_labelled_image,
