@@ -8,9 +8,9 @@ import numpy as np
 import pybullet
 import pytest
 
-from hardware.sim import CATEGORIES, FAMILIES, SimWorkcell, build_scene_spec, load_scene_file
+from hardware.sim import CATEGORIES, FAMILIES, SimWorkcell, build_scene_spec
 from hardware.sim.objects import MODELS, SHAPE, _shape_arrays, create_category_object
-from hardware.sim.scenes import DROP_CLEARANCE, ObjectSpec, spawn_object, write_scene_file
+from hardware.sim.scenes import DROP_CLEARANCE, ObjectSpec, spawn_object
 from hardware.sim.world import SimWorld
 
 VARIANT_SEEDS = range(20)
@@ -179,21 +179,6 @@ def test_randomised_scenes_draw_a_variant_per_procedural_object_and_settle(name)
         cell.robot.advance(0.5)
         for obj in cell.objects:
             assert np.linalg.norm(cell.object_pose(obj)[:3, 3] - obj.spec.position) < 0.005, obj.name
-
-
-def test_a_randomised_scene_round_trips_through_its_file_with_its_shape_seeds(tmp_path):
-    spec = build_scene_spec("cluttered", 2, shape_variants=True)
-    path = tmp_path / "scene.json"
-    write_scene_file(spec, path)
-    written = json.loads(path.read_text())["objects"]
-    assert [o.get("shape") for o in written] == [o.shape for o in spec.objects]
-    assert "shape" not in json.dumps(build_scene_spec("cluttered", 2).to_json())  # plain files stay as they were
-    again = load_scene_file(path)
-    assert again.objects == spec.objects
-    with SimWorkcell(spec, depth_noise=False, camera_size=(64, 48)) as a, \
-            SimWorkcell(path, depth_noise=False, camera_size=(64, 48)) as b:
-        for oa, ob in zip(a.objects, b.objects):
-            assert np.allclose(a.object_pose(oa), b.object_pose(ob), atol=1e-9)
 
 
 def test_a_scene_object_is_put_down_in_its_variant():

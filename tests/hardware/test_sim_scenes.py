@@ -69,10 +69,15 @@ def test_every_category_builds_and_rests(tmp_path):
         assert [o.category for o in cell.objects] == list(CATEGORIES) + ["shape"]
 
 
-def test_scene_file_round_trip(tmp_path):
-    spec = build_scene_spec("cluttered", 2)
+@pytest.mark.parametrize("shape_variants", [False, True])
+def test_scene_file_round_trip(tmp_path, shape_variants):
+    """A randomised world's scene keeps its shape seeds in its file; a plain scene's file has none."""
+    spec = build_scene_spec("cluttered", 2, shape_variants=shape_variants)
     path = tmp_path / "scene.json"
     write_scene_file(spec, path)
+    written = json.loads(path.read_text())["objects"]
+    assert [o.get("shape") for o in written] == [o.shape for o in spec.objects]
+    assert all(o.shape is not None for o in spec.objects if o.urdf is None) == shape_variants
     again = load_scene_file(path)
     assert again.objects == spec.objects
     with SimWorkcell(spec, depth_noise=False, camera_size=(64, 48)) as a, \
