@@ -90,7 +90,7 @@ def test_a_scene_that_cannot_be_built_is_a_failed_trial_not_the_end_of_the_evalu
     from executive.evaluation import TrialSpec, run_trial
     from hardware.errors import SceneError
 
-    def unbuildable(name, seed, category=None):
+    def unbuildable(name, seed, category=None, shape_variants=False):
         raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in 100 attempts: try another seed")
 
     monkeypatch.setattr(hardware.sim, "build_scene_spec", unbuildable)
