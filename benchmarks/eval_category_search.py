@@ -34,19 +34,17 @@ MIN_VISIBLE_PIXELS = 150
 
 def evaluate(seeds: list[int], scenes=SCENES, detector: Detector | None = None, world: str = "plain") -> dict:
     """Per scene type: counts of detected / searched / wrong / missed present categories and of false alarms."""
-    from hardware.sim import SimWorkcell, build_scene_spec  # pybullet starts only when scenes are rendered
-    from hardware.sim.randomised import WorldVariation
+    from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim.randomised import world_scene
 
     detector = detector or Detector.load()
-    randomised = world == "randomised"
     results = {}
     for scene in scenes:
         counts = dict.fromkeys(("detected", "searched", "wrong", "missed", "absent", "false_alarm_detected",
                                 "false_alarm_searched", "scenes"), 0)
         for seed in seeds:
             try:
-                spec = build_scene_spec(scene, seed, shape_variants=randomised)
-                variation = WorldVariation.draw(seed) if randomised else None
+                spec, variation = world_scene(world, scene, seed)
                 with SimWorkcell(scene=spec, seed=seed, depth_noise=False, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     boxes = {}

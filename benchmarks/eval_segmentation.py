@@ -57,11 +57,10 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
              world: str = "plain") -> dict:
     """Per (scene, prompt): mean IoU, min IoU, latency median/p90 in ms, number of prompts, failures
     (PerceptionError, counted as IoU 0), scenes rendered (seeds without a stable arrangement are skipped)."""
-    from hardware.sim import SimWorkcell, build_scene_spec  # pybullet starts only when scenes are rendered
-    from hardware.sim.randomised import WorldVariation
+    from hardware.sim import SimWorkcell  # pybullet starts only when scenes are rendered
+    from hardware.sim.randomised import world_scene
 
     segmenter = segmenter or Segmenter()
-    randomised = world == "randomised"
     results = {}
     for scene in scenes:
         ious = {k: [] for k in PROMPTS}
@@ -72,8 +71,7 @@ def evaluate(seeds: list[int], scenes=SCENES, segmenter: Segmenter | None = None
         for seed in seeds:
             rng = np.random.default_rng(seed)
             try:
-                spec = build_scene_spec(scene, seed, shape_variants=randomised)
-                variation = WorldVariation.draw(seed) if randomised else None
+                spec, variation = world_scene(world, scene, seed)
                 with SimWorkcell(scene=spec, seed=seed, depth_noise=True, variation=variation) as cell:
                     frame = cell.robot.camera.capture()
                     ids = cell.segmentation()

@@ -156,11 +156,10 @@ def run_trial(spec: TrialSpec) -> TrialResult:
     from executive.tree_loading import load_tree
     from hardware.errors import SceneError
     from hardware.robot_description import load_description
-    from hardware.sim import build_scene_spec
+    from hardware.sim.randomised import world_scene
 
     try:
-        scene = build_scene_spec(spec.scene, spec.scene_seed, category=spec.category,
-                                 shape_variants=spec.world == "randomised")
+        scene, _ = world_scene(spec.world, spec.scene, spec.scene_seed, category=spec.category)  # the stack dresses it
     except SceneError as exc:
         # One unbuildable scene must not end an evaluation of thousands of trials; it counts as a failure.
         return _unjudged(spec, "scene_error", {"error": str(exc)})

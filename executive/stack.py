@@ -138,17 +138,16 @@ def build_sim_stack(options: SimOptions, grasp_net=None, detector=None) -> Stack
     libraries = _libraries(options.weights, options.detector_weights, grasp_net, detector)
 
     from hardware.sim import SimWorkcell
-    from hardware.sim.randomised import WorldVariation
-    from hardware.sim.workcell import resolve_scene
-    randomised = options.world == "randomised"
+    from hardware.sim.randomised import world_scene
+    scene, variation = world_scene(options.world, options.scene, options.seed)
     sim = SimWorkcell(
-        scene=resolve_scene(options.scene, options.seed, shape_variants=randomised),
+        scene=scene,
         seed=options.seed,
         gui=options.gui,
         realtime=options.realtime,
         depth_noise=options.depth_noise,
         camera_size=options.camera_size,
-        variation=WorldVariation.draw(options.seed) if randomised else None,
+        variation=variation,
     )
     return Stack(robot=sim.robot, image_dir=options.image_dir, sim=sim, image_size=tuple(options.camera_size), **libraries)
 

@@ -39,6 +39,7 @@ from torch import nn
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import heights_above_table
+from perception.training.devices import on_cpu
 
 # The paper's ten object categories (same order as hardware.sim.CATEGORIES; the
 # detector's class index is the position in this tuple).
@@ -383,9 +384,7 @@ def save_weights(model: DetectorNet, path: Path, metadata: dict) -> None:
     metadata = dict(metadata)
     metadata["format"] = WEIGHTS_FORMAT
     metadata["parameters"] = int(sum(p.numel() for p in model.parameters()))
-    state_dict = model.state_dict()
-    for name, tensor in state_dict.items():
-        state_dict[name] = tensor.cpu()  # a model trained on a GPU is written for the CPU-only executive
+    state_dict = on_cpu(model.state_dict())  # a model trained on a GPU is read by the CPU-only executive
     state = {"format": WEIGHTS_FORMAT, "classes": list(metadata["classes"]), "state_dict": state_dict}
     torch.save(state, path)
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2) + "\n")

@@ -40,6 +40,7 @@ from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
 from perception.postprocess import PostprocessParams, maps_to_camera, postprocess_net_output
 from perception.preprocess import NET_INPUT_SIZE, CropTransform, preprocess, table_pixels_per_metre
+from perception.training.devices import on_cpu
 from perception.types import GraspMaps
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "grasp_net.pt"
@@ -431,7 +432,4 @@ class GraspNetwork:
 def save_state_dict(model: nn.Module, path: str | os.PathLike) -> None:
     """Write ``model``'s weights as a plain state_dict, the format GraspNetwork.load reads first."""
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    state_dict = model.state_dict()
-    for name, tensor in state_dict.items():
-        state_dict[name] = tensor.cpu()  # a model trained on a GPU is written for the CPU-only executive
-    torch.save(state_dict, Path(path))
+    torch.save(on_cpu(model.state_dict()), Path(path))  # a model trained on a GPU is read by the CPU-only executive

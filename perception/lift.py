@@ -112,8 +112,8 @@ def back_project(frame: RGBDFrame, u, v, depth) -> np.ndarray:
 def heights_above_table(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray) -> np.ndarray:
     """Height (m above the table, base z) of the surface seen at every pixel; NaN where depth is missing.
 
-    Single-pixel noise is removed with a 3x3 median so that label geometry does
-    not follow sensor speckle.
+    Single-pixel noise is removed with a 3x3 median so that neither the grasp labels' geometry nor the
+    detector's height channel (``perception.detector.height_image``) follows sensor speckle.
     """
     d = np.asarray(depth, dtype=np.float32).copy()
     valid = np.isfinite(d) & (d > 0)

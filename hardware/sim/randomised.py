@@ -15,9 +15,12 @@ perception tuned there learns those colours and that pixel scale. A
 - a consumer stereo depth sensor's faults (``depth_sensor.StereoDepthModel``).
 
 ``WorldVariation.draw(seed)`` is reproducible; ``SimWorkcell(...,
-variation=...)`` builds the workcell with it. A variation changes looks only;
-the randomised world's shapes come with its scene: built with
-``shape_variants`` (``build_scene_spec``, ``workcell.resolve_scene``), each
+variation=...)`` builds the workcell with it. ``world_scene(world, scene, seed)``
+gives a seeded scene of either world with its variation (none in the plain
+world): what every evaluation, benchmark and data set builds its workcells from.
+A variation changes looks only; the randomised world's shapes come with its
+scene: built with ``shape_variants`` (``build_scene_spec``,
+``workcell.resolve_scene``), each
 procedural object is one of its category's shape variants (a banana's length
 and curl, a bottle's profile, a box's proportions, the animals' legs, body,
 neck and tail: ``objects.ShapeVariant``). The same scene seed gives the same
@@ -41,6 +44,8 @@ import pybullet
 
 from hardware.robot_description import load_description
 from hardware.sim.depth_sensor import StereoDepthModel
+from hardware.sim.scenes import SceneSpec
+from hardware.sim.workcell import resolve_scene
 
 TEXTURES = ("plain", "stripes", "spots", "label")
 TEXTURE_PX = 128
@@ -114,6 +119,16 @@ class WorldVariation:
             _apply_look(client, body, self.object_looks[i % len(self.object_looks)])
         if table >= 0:
             _apply_look(client, table, self.table)
+
+
+def world_scene(world: str, scene: str | Path | SceneSpec, seed: int,
+                category: str | None = None) -> tuple[SceneSpec, WorldVariation | None]:
+    """The scene ``scene`` (a name, a scene file or a SceneSpec, see ``resolve_scene``) of ``world`` for ``seed``
+    and the variation that dresses it: "plain" is the workcell as configured (no variation), "randomised"
+    draws a named scene's objects in shape variants and its look from the same seed."""
+    randomised = world == "randomised"
+    spec = resolve_scene(scene, seed, shape_variants=randomised, category=category)
+    return spec, WorldVariation.draw(seed) if randomised else None
 
 
 def _random_look(rng: np.random.Generator, textured: bool, saturation=(0.25, 1.0), value=(0.2, 1.0)) -> Look:

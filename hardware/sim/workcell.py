@@ -41,13 +41,15 @@ class SceneObject:
     spec: ObjectSpec
 
 
-def resolve_scene(scene: str | Path | SceneSpec, seed: int, shape_variants: bool = False) -> SceneSpec:
+def resolve_scene(scene: str | Path | SceneSpec, seed: int, shape_variants: bool = False,
+                  category: str | None = None) -> SceneSpec:
     """A scene name, a scene file path, or a SceneSpec -> SceneSpec; ``shape_variants`` draws a named scene's
-    objects in shape variants (the randomised world's scenes), a file or a spec holds its own shapes."""
+    objects in shape variants (the randomised world's scenes) and ``category`` its target's category
+    (``build_scene_spec``), a file or a spec holds its own objects."""
     if isinstance(scene, SceneSpec):
         return scene
     if not isinstance(scene, Path) and scene in SCENE_NAMES:
-        return build_scene_spec(str(scene), int(seed), shape_variants=shape_variants)
+        return build_scene_spec(str(scene), int(seed), category=category, shape_variants=shape_variants)
     text = str(scene)
     if isinstance(scene, Path) or text.lower().endswith(".json") or "/" in text or Path(text).is_file():
         return load_scene_file(scene)

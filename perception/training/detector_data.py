@@ -75,15 +75,12 @@ def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, catego
                   world: str = "plain", depth_noise: bool = False):
     """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
     from hardware.errors import SceneError
-    from hardware.sim import build_scene_spec
-    from hardware.sim.randomised import WorldVariation
+    from hardware.sim.randomised import world_scene
 
-    randomised = world == "randomised"
     for attempt in range(RESEED_ATTEMPTS):
         scene_seed = seed + attempt * RESEED_STRIDE
         try:
-            spec = build_scene_spec(scene, scene_seed, category=category, shape_variants=randomised)
-            variation = WorldVariation.draw(scene_seed) if randomised else None
+            spec, variation = world_scene(world, scene, scene_seed, category=category)
             with workcell_class(scene=spec, seed=scene_seed, depth_noise=depth_noise, variation=variation) as cell:
                 frame = cell.robot.camera.capture()
                 boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)

@@ -175,10 +175,7 @@ def augment(image: np.ndarray, boxes: np.ndarray, labels: np.ndarray, rng: np.ra
     kept_area = np.prod(np.clip(clipped[:, 2:] - clipped[:, :2], 0, None), axis=1)
     keep = (kept_area > 0.4 * np.maximum(area, 1e-6)) & np.all(clipped[:, 2:] - clipped[:, :2] > 2, axis=1)
 
-    if image.shape[2] > 3:
-        image = np.dstack((recolour(np.ascontiguousarray(image[:, :, :3]), rng), image[:, :, 3:]))
-    else:
-        image = recolour(image, rng)
+    image[:, :, :3] = recolour(np.ascontiguousarray(image[:, :, :3]), rng)  # a height channel keeps its values
     return image, clipped[keep].astype(np.float32), labels[keep]
 
 

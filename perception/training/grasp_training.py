@@ -321,7 +321,7 @@ def network_for_eval(model: GenerativeResnet, source: str) -> GraspNetwork:
     return GraspNetwork(copy.deepcopy(model).cpu().eval(), source)
 
 
-def _schedule(config: dict) -> dict:
+def _without_device(config: dict) -> dict:
     """A configuration without its device: a checkpoint made on a GPU resumes on the CPU and back."""
     return {k: v for k, v in config.items() if k != "device"}
 
@@ -355,7 +355,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     start_epoch = 0
     if resume and checkpoint_path.is_file():
         state = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
-        if _schedule(state["config"]) != _schedule(asdict(config)):
+        if _without_device(state["config"]) != _without_device(asdict(config)):
             raise PerceptionError(PerceptionReason.BAD_CHECKPOINT, f"{checkpoint_path} was made with another configuration "
                                                     f"({state['config']}): resume with the same options or drop --resume")
         model.load_state_dict(state["model"])

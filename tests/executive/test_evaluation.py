@@ -86,14 +86,14 @@ def test_a_banana_held_off_centre_stays_in_the_grip_through_the_transfer():
 
 
 def test_a_scene_that_cannot_be_built_is_a_failed_trial_not_the_end_of_the_evaluation(monkeypatch):
-    import hardware.sim
+    import hardware.sim.workcell
     from executive.evaluation import TrialSpec, run_trial
     from hardware.errors import SceneError
 
     def unbuildable(name, seed, category=None, shape_variants=False):
         raise SceneError(f"scene '{name}' seed {seed}: no stable arrangement in 100 attempts: try another seed")
 
-    monkeypatch.setattr(hardware.sim, "build_scene_spec", unbuildable)
+    monkeypatch.setattr(hardware.sim.workcell, "build_scene_spec", unbuildable)  # what world_scene builds with
     result = run_trial(TrialSpec(0, "stacked", "click", "dinosaur", True, 203018, click_seed=0))
     assert not result.success and result.reason == "scene_error"
     assert "203018" in result.instruction["error"]
