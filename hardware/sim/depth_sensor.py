@@ -49,17 +49,17 @@ class StereoDepthModel:
 
     def _left_shadow(self, z: np.ndarray, valid: np.ndarray, f_px: float) -> np.ndarray:
         """Zeros left of each foreground edge (the background the left camera cannot see beside it)."""
-        shadow = np.zeros_like(valid)
         height, width = z.shape
-        for row in range(height):
-            line = z[row]
-            # an edge where the pixel to the right is nearer (a foreground object starts)
-            starts = np.nonzero(valid[row, :-1] & valid[row, 1:] & (line[:-1] - line[1:] > EDGE_JUMP_M))[0]
-            for col in starts:
-                z_bg, z_fg = line[col], line[col + 1]
-                band = int(round(f_px * self.baseline_m * (1.0 / z_fg - 1.0 / z_bg)))
-                shadow[row, max(0, col + 1 - band): col + 1] = True
-        return shadow
+        # an edge where the pixel to the right is nearer (a foreground object starts)
+        rows, cols = np.nonzero(valid[:, :-1] & valid[:, 1:] & (z[:, :-1] - z[:, 1:] > EDGE_JUMP_M))
+        z_bg, z_fg = z[rows, cols], z[rows, cols + 1]
+        band = np.round(f_px * self.baseline_m * (1.0 / z_fg - 1.0 / z_bg)).astype(np.int64)
+        # Each edge's band [col + 1 - band, col + 1) as +1 / -1 steps whose running sum marks it: one pass
+        # over the image instead of a loop per row and edge.
+        steps = np.zeros((height, width + 1), np.int32)
+        np.add.at(steps, (rows, np.maximum(0, cols + 1 - band)), 1)
+        np.add.at(steps, (rows, cols + 1), -1)
+        return np.cumsum(steps, axis=1)[:, :width] > 0
 
     def _dark(self, rgb: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         luminance = rgb[..., :3].astype(np.float64) @ np.array([0.299, 0.587, 0.114])
