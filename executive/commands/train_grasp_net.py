@@ -7,6 +7,12 @@ Typical use (the shipped weights were made this way; see perception/weights/gras
 
 ``--resume`` continues an interrupted training from its last finished epoch;
 generation resumes by itself (images already on disk are kept).
+
+For generalization (issue #23), data of the randomised world with the household families, and a network
+fine-tuned on it with pixel-scale augmentation::
+
+    executive train-grasp-net --data /work/data/grasp_rw --generate 1200 --world randomised --objects household
+    executive train-grasp-net --data /work/data/grasp_rw --out /work/runs/grasp_rw.pt --init perception/weights/grasp_net.pt --scale-jitter 0.15
 """
 from __future__ import annotations
 
@@ -35,6 +41,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue the training checkpoint in --run-dir")
     parser.add_argument("--generate", type=arguments.count, metavar="N",
                         help="first render N labelled images into --data (75%% train, 10%% val, 15%% held-out-object test)")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+                        help="with --generate: randomised renders every scene in shape variants and in the world of its "
+                             "seed (colours, textures, light, camera pose, depth faults: hardware/sim/randomised.py)")
+    parser.add_argument("--objects", choices=("categories", "household"), default="categories",
+                        help="with --generate: household gives every scene one of the household families as well "
+                             "(mugs, bowls, open boxes, balls, flat, tall, tool-like); some families are held out for "
+                             "the test split with dinosaur and mango (perception/training/grasp_data.py HELD_OUT_FAMILIES)")
     arguments.add_sharding(parser)
     parser.add_argument("--trials", type=arguments.integer(0, 10**6), default=0, metavar="N",
                         help="check N sampled labels by simulated pick trials (recorded in the manifest)")
@@ -44,6 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lr", type=arguments.learning_rate, default=1e-3)
     parser.add_argument("--threads", type=arguments.threads, default=1, help="torch CPU threads (default 1: fastest on a shared 2-core machine)")
     arguments.add_device(parser)
+    parser.add_argument("--scale-jitter", type=arguments.number(0.0, 0.5), default=0.0, metavar="J",
+                        help="pixel-scale augmentation: every sample shown at the training scale times a factor in "
+                             "[1-J, 1+J] (default 0)")
+    parser.add_argument("--init", type=Path, metavar="WEIGHTS",
+                        help="start from these weights (fine-tuning) instead of a random initialisation")
     parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
     parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
                         help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")
@@ -57,7 +75,9 @@ def _command_line() -> str:
 
 def run(args: argparse.Namespace) -> int:
     from perception.errors import PerceptionError
-    from perception.training.grasp_data import GeneratorParams, generate_dataset, manifest_path, trial_check_labels
+    from hardware.sim.objects import FAMILIES
+    from perception.training.grasp_data import (HELD_OUT_FAMILIES, GeneratorParams, generate_dataset, manifest_path,
+                                                trial_check_labels)
     from perception.training.grasp_training import (
         Progress,
         TrainConfig,
@@ -77,7 +97,11 @@ def run(args: argparse.Namespace) -> int:
                 raise UserError(f"--generate {args.generate}: need at least 10 images for train/val/test splits")
             n_val = max(1, round(SPLIT_SHARES[1] * args.generate))
             n_test = max(1, round(SPLIT_SHARES[2] * args.generate))
-            params = GeneratorParams(n_train=args.generate - n_val - n_test, n_val=n_val, n_test=n_test, seed=args.seed)
+            household = args.objects == "household"
+            params = GeneratorParams(n_train=args.generate - n_val - n_test, n_val=n_val, n_test=n_test, seed=args.seed,
+                                     world=args.world, targets=FAMILIES if household else (),
+                                     held_out_categories=GeneratorParams.held_out_categories
+                                     + (HELD_OUT_FAMILIES if household else ()))
             if args.ray:
                 from executive.cluster import render_shards
 
@@ -99,7 +123,8 @@ def run(args: argparse.Namespace) -> int:
             return 0
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
                              channel_size=args.channel_size, seed=args.seed, num_threads=args.threads,
-                             device=args.device)
+                             device=args.device, scale_jitter=args.scale_jitter,
+                             init=None if args.init is None else str(args.init))
         metadata_file = Path(args.out).with_suffix(".json")
         if args.evaluate_only:
             if not metadata_file.is_file():

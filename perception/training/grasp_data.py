@@ -34,6 +34,12 @@ degrees in the image convention of :class:`perception.types.Grasp2D`), plus
 ``*_objects.json`` with the camera, the per-object labels and the object split.
 The depth file holds what the simulated sensor measured (noise and holes on),
 not a perfect depth: the network must learn from the camera it will see.
+
+``GeneratorParams.world = "randomised"`` renders every scene in shape variants and in the world of its seed
+(colours, textures, light, its own camera pose and the stereo sensor's faults: hardware.sim.randomised);
+``targets`` gives scene k an object of ``targets[k % len(targets)]``, e.g. the household families, of which
+``HELD_OUT_FAMILIES`` go to the test split only. Training resamples every image to one pixel scale
+(``grasp_training.training_sample``), as the executive does with every frame.
 """
 from __future__ import annotations
 
@@ -411,6 +417,11 @@ def list_images(data_dir: str | Path, split: str) -> list[Path]:
     return sorted(folder.glob("*_RGB.png"))
 
 
+# Household families kept out of grasp training (``train-grasp-net --objects household``), so that click mode
+# on them measures unseen families: one container, the balls and the tools.
+HELD_OUT_FAMILIES = ("bowl", "ball", "tool")
+
+
 @dataclass(frozen=True)
 class GeneratorParams:
     """What :func:`generate_dataset` renders. Image k is scene ``scene_kinds[k % 3]`` built with seed ``seed * 100000 + k``.
@@ -432,6 +443,10 @@ class GeneratorParams:
     val_fraction: float = 0.1  # share of held-out-free scenes that go to val (until it is full)
     depth_noise: bool = True  # off only for the test fixtures, whose noise-free depth compresses to almost nothing
     labels: LabelParams = field(default_factory=LabelParams)
+    # "randomised": every scene in shape variants and in the WorldVariation of its seed (hardware.sim.randomised)
+    world: str = "plain"
+    # Scene k holds an object of targets[k % len(targets)] (e.g. the household FAMILIES); () = the scene's own draw.
+    targets: tuple[str, ...] = ()
 
 
 def shape_index(urdf: str | None) -> int | None:
@@ -466,10 +481,20 @@ def label_frame(frame, segmentation: np.ndarray, objects, lowest_heights, held_o
     return seg_out, tuple(labelled)
 
 
+def _target(params: GeneratorParams, k: int) -> str | None:
+    return params.targets[k % len(params.targets)] if params.targets else None
+
+
+def _scene(params: GeneratorParams, k: int, kind: str, scene_seed: int):
+    """Image k's scene and the variation that dresses it (None in the plain world)."""
+    from hardware.sim.randomised import world_scene
+
+    return world_scene(params.world, kind, scene_seed, category=_target(params, k))
+
+
 def _plan_splits(params: GeneratorParams):
-    """Yield (k, scene kind, scene seed, spec, split) for the images to render, deterministically."""
+    """Yield (k, scene kind, scene seed, (spec, variation), split) for the images to render, deterministically."""
     from hardware.errors import SceneError
-    from hardware.sim.scenes import build_scene_spec
 
     want = {"train": params.n_train, "val": params.n_val, "test": params.n_test}
     have = dict.fromkeys(SPLITS, 0)
@@ -479,11 +504,11 @@ def _plan_splits(params: GeneratorParams):
         kind = params.scene_kinds[k % len(params.scene_kinds)]
         scene_seed = params.seed * 100000 + k
         try:
-            spec = build_scene_spec(kind, scene_seed)
+            scene = _scene(params, k, kind, scene_seed)
         except SceneError:  # no stable arrangement for this seed: the plan simply moves on
             k += 1
             continue
-        held = [is_held_out(o.category, o.urdf, params) for o in spec.objects]
+        held = [is_held_out(o.category, o.urdf, params) for o in scene[0].objects]
         to_val = rng.random() < params.val_fraction
         split = None
         if any(held):
@@ -496,16 +521,17 @@ def _plan_splits(params: GeneratorParams):
             split = "val"
         if split is not None:
             have[split] += 1
-            yield k, kind, scene_seed, spec, split
+            yield k, kind, scene_seed, scene, split
         k += 1
         if k > 50 * sum(want.values()) + 1000:
             raise PerceptionError(PerceptionReason.BAD_GENERATOR, f"grasp data: could not fill the splits {want} from {k} scenes: "
                                                    "hold out fewer objects")
 
 
-def render_scene(spec, seed: int, depth_noise: bool = True, pose=None):
+def render_scene(spec, seed: int, depth_noise: bool = True, pose=None, variation=None):
     """(frame, segmentation of object ids, SceneObjects, lowest point of each object) of a scene, as the
-    workcell's camera sees it (or a camera at ``pose``, a hardware.sim.randomised.CameraPose).
+    workcell's camera sees it (or a camera at ``pose``, a hardware.sim.randomised.CameraPose), or dressed
+    and seen as ``variation`` (a hardware.sim.randomised.WorldVariation) has it, as ``SimWorkcell`` does.
 
     The same objects, settling time and camera (noise seeded with ``seed``) as
     ``SimWorkcell(spec, seed)``, without loading the arm: it stands outside the
@@ -521,7 +547,12 @@ def render_scene(spec, seed: int, depth_noise: bool = True, pose=None):
     world = SimWorld()
     try:
         objects = load_scene_objects(world, spec)
-        camera = SimCamera(world, noise=depth_noise, seed=seed, **(asdict(pose) if pose else {}))
+        if variation is None:
+            camera = SimCamera(world, noise=depth_noise, seed=seed, **(asdict(pose) if pose else {}))
+        else:
+            camera = SimCamera(world, noise=depth_noise, seed=seed, **asdict(variation.camera),
+                               light=variation.render_light(), depth_model=variation.depth_model)
+            variation.dress(world.client, [o.body_id for o in objects], world.table_id)
         world.advance(SETTLE_S)
         frame = camera.capture()
         segmentation = object_segmentation(camera, objects)
@@ -559,7 +590,7 @@ def generate_dataset(data_dir: str | Path, params: GeneratorParams = GeneratorPa
         saved = None
         plan = _plan_splits(params)
     planned = []
-    for done, (k, kind, scene_seed, spec, split) in enumerate(plan, start=1):
+    for done, (k, kind, scene_seed, scene, split) in enumerate(plan, start=1):
         planned.append((k, kind, scene_seed, split))
         scenes_considered = max(scenes_considered, k + 1)
         stem = f"{k:06d}_{kind}"
@@ -569,16 +600,14 @@ def generate_dataset(data_dir: str | Path, params: GeneratorParams = GeneratorPa
         if objects_file.is_file():
             image = read_labelled_image(data_dir / split / f"{stem}_RGB.png")
         else:
-            if spec is None:
-                from hardware.sim.scenes import build_scene_spec
-
-                spec = build_scene_spec(kind, scene_seed)
-            frame, segmentation, objects, lowest = render_scene(spec, scene_seed, params.depth_noise)
+            spec, variation = scene if scene is not None else _scene(params, k, kind, scene_seed)
+            frame, segmentation, objects, lowest = render_scene(spec, scene_seed, params.depth_noise, variation=variation)
             held = [is_held_out(o.category, o.spec.urdf, params) for o in objects]
             rng = np.random.default_rng([params.seed, k, 3])
             seg, labelled = label_frame(frame, segmentation, objects, lowest, held, params.labels, rng)
             image = LabelledImage(stem, frame.rgb, frame.depth, seg, frame.K, frame.T_base_camera, labelled,
-                                  scene={"kind": kind, "seed": scene_seed, "spec": spec.to_json()})
+                                  scene={"kind": kind, "seed": scene_seed, "world": params.world,
+                                         "target": _target(params, k), "spec": spec.to_json()})
             write_labelled_image(data_dir / split, image)
         c = counts[split]
         c["images"] += 1
@@ -638,7 +667,7 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
     the manifest under "trials".
     """
     from hardware.sim import SimWorkcell
-    from hardware.sim.scenes import build_scene_spec
+    from hardware.sim.randomised import world_scene
     from motion.errors import PlanningError
     from motion.execution import run_steps
     from motion.planning import PickAndPlacePlanner
@@ -657,10 +686,11 @@ def trial_check_labels(data_dir: str | Path, n_trials: int, seed: int = 0, log=p
         image = read_labelled_image(rgb)
         obj = image.objects[index]
         label = obj.grasps[int(rng.integers(n_grasps))]
-        spec = build_scene_spec(image.scene["kind"], int(image.scene["seed"]))
+        spec, variation = world_scene(image.scene.get("world", "plain"), image.scene["kind"], int(image.scene["seed"]),
+                                      category=image.scene.get("target"))
         entry = {"image": rgb.name, "object": obj.name, "category": obj.category, "held_out": obj.held_out,
                  "label": asdict(label)}
-        with SimWorkcell(spec, seed=int(image.scene["seed"]), depth_noise=True) as sim:
+        with SimWorkcell(spec, seed=int(image.scene["seed"]), depth_noise=True, variation=variation) as sim:
             robot = sim.robot
             grasp = Grasp2D((label.u, label.v), label.angle, label.opening_px, 1.0)
             try:

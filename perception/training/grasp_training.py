@@ -33,11 +33,13 @@ from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError, PerceptionReason
 from perception.training.devices import on_cpu
 from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
-from perception.grasp_net import INPUT_CHANNELS, GenerativeResnet, GraspNetwork, save_state_dict
+from perception.grasp_net import (INPUT_CHANNELS, GenerativeResnet, GraspNetwork, network_from_state_dict, read_checkpoint,
+                                  save_state_dict)
 from perception.lift import pixels_for_distance
 from perception.metric import grasp_matches
 from perception.postprocess import PostprocessParams, net_targets, wrap_angle
-from perception.preprocess import NET_INPUT_SIZE, CropTransform, fill_depth_holes, normalise_depth, normalise_rgb
+from perception.preprocess import (NET_INPUT_SIZE, CropTransform, fill_depth_holes, normalise_depth, normalise_rgb,
+                                   table_pixels_per_metre)
 from perception.selection import select_grasps
 
 
@@ -114,9 +116,15 @@ def image_rects(image: LabelledImage, objects=None) -> np.ndarray:
 
 
 def training_sample(image: LabelledImage, rng: np.random.Generator, augment: bool = True,
-                    size: int = NET_INPUT_SIZE, window: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    size: int = NET_INPUT_SIZE, window: int | None = None, pixels_per_metre: float | None = None,
+                    scale_jitter: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """One (input 4xSxS, targets 4xSxS) pair: a crop around a random labelled object (or the image centre),
     randomly rotated and mirrored when ``augment``, normalised as :func:`perception.preprocess.preprocess` does.
+
+    ``pixels_per_metre``: the image is resampled to show the table at this scale, as the executive resizes
+    every frame to its weights' training scale (``GraspNetwork.default_crop``); None keeps the image's own.
+    ``scale_jitter`` (with ``augment``): the scale is then multiplied by a factor drawn from
+    [1 - j, 1 + j], so that the network holds when a camera's scale is not exactly the one it trained at.
 
     ``window``: return only a ``window`` x ``window`` part of the normalised
     crop (around a random label most of the time). The network is fully
@@ -124,21 +132,34 @@ def training_sample(image: LabelledImage, rng: np.random.Generator, augment: boo
     at 224 px, at a fraction of the cost.
     """
     h, w = image.depth.shape
+    zoom = 1.0 if pixels_per_metre is None else pixels_per_metre / table_pixels_per_metre(image.depth, image.K, image.T_base_camera)
+    if augment and scale_jitter > 0:
+        zoom *= float(rng.uniform(1.0 - scale_jitter, 1.0 + scale_jitter))
     labelled = [o for o in image.objects if o.grasps]
     if labelled and rng.random() > 0.25:
         vs, us = np.nonzero(image.object_mask(labelled[int(rng.integers(len(labelled)))].index))
-        centre = np.array([us.mean(), vs.mean()]) + rng.uniform(-size / 3, size / 3, 2)
+        centre = np.array([us.mean(), vs.mean()]) + rng.uniform(-size / 3, size / 3, 2) / zoom
     else:
         centre = np.array([(w - 1) / 2.0, (h - 1) / 2.0])
     patch = min(ROTATION_PATCH if augment else size, h, w)
-    crop = CropTransform.around((float(centre[0]), float(centre[1])), (h, w), patch, patch)
+    # The camera pixels that show what ``patch`` net-scale pixels show; resampled to ``patch`` below.
+    seen = patch if zoom == 1.0 else min(int(round(patch / zoom)), h, w)
+    crop = CropTransform.around((float(centre[0]), float(centre[1])), (h, w), seen, seen)
     rows, cols = crop.camera_slices
-    stack = np.empty((4, patch, patch), np.float32)
-    stack[0] = fill_depth_holes(image.depth[rows, cols], source=f"{image.stem} depth")
-    stack[1:] = image.rgb[rows, cols].transpose(2, 0, 1)
+    depth = fill_depth_holes(image.depth[rows, cols], source=f"{image.stem} depth")
+    rgb = image.rgb[rows, cols]
     rects = image_rects(image)
     rects[:, 0] -= crop.u0
     rects[:, 1] -= crop.v0
+    if seen != patch:
+        depth = cv2.resize(depth, (patch, patch), interpolation=cv2.INTER_LINEAR)
+        rgb = cv2.resize(np.ascontiguousarray(rgb), (patch, patch), interpolation=cv2.INTER_LINEAR)
+        factor = patch / seen
+        rects[:, :2] = (rects[:, :2] + 0.5) * factor - 0.5  # pixel centres, as CropTransform maps them
+        rects[:, 3:] *= factor
+    stack = np.empty((4, patch, patch), np.float32)
+    stack[0] = depth
+    stack[1:] = rgb.transpose(2, 0, 1)
     if augment:
         stack, rects = rotate_flip(stack, rects, float(rng.uniform(-math.pi, math.pi)), bool(rng.random() < 0.5))
     o = (patch - size) // 2
@@ -282,6 +303,8 @@ class TrainConfig:
     num_threads: int = 1  # on a shared 2-core machine one thread trains faster than two
     max_val_images: int | None = None
     device: str = "cpu"  # torch device of the model and batches; the weights are written as CPU tensors
+    scale_jitter: float = 0.0  # pixel-scale augmentation: each sample's scale times a factor in [1 - j, 1 + j]
+    init: str | None = None  # weights to start from (fine-tuning) instead of a random initialisation
 
 
 class Progress:
@@ -315,10 +338,11 @@ def _learning_rate(config: TrainConfig, epoch: int) -> float:
     return config.learning_rate * (f + (1 - f) * 0.5 * (1 + math.cos(math.pi * t)))
 
 
-def network_for_eval(model: GenerativeResnet, source: str) -> GraspNetwork:
-    """A GraspNetwork (folded, channels-last, the default post-processing) around a CPU copy of ``model``:
-    validation sees the network as the executive runs it."""
-    return GraspNetwork(copy.deepcopy(model).cpu().eval(), source)
+def network_for_eval(model: GenerativeResnet, source: str, pixels_per_metre: float | None = None) -> GraspNetwork:
+    """A GraspNetwork (folded, channels-last, the default post-processing, frames resized to the training
+    scale ``pixels_per_metre``) around a CPU copy of ``model``: validation sees the network as the executive
+    runs it."""
+    return GraspNetwork(copy.deepcopy(model).cpu().eval(), source, pixels_per_metre=pixels_per_metre)
 
 
 def _without_device(config: dict) -> dict:
@@ -346,9 +370,17 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     val_files = list_images(data_dir, "val")[: config.max_val_images]
     if not train_files:
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_dir}/train holds no *_RGB.png images: generate the data first")
+    scale = training_scale(data_dir)
     torch.set_num_threads(config.num_threads)
     torch.manual_seed(config.seed)
-    model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout).to(config.device)
+    model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout)
+    if config.init is not None:
+        start = read_checkpoint(config.init)
+        if int(start["conv1.weight"].shape[0]) != config.channel_size:
+            raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"--init {config.init} has channel size "
+                                  f"{int(start['conv1.weight'].shape[0])}: train with --channel-size {int(start['conv1.weight'].shape[0])}")
+        model.load_state_dict(network_from_state_dict(start, source=str(config.init)).state_dict())
+    model = model.to(config.device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     history: list[dict] = []
     best: dict | None = None
@@ -377,7 +409,8 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         losses: list[float] = []
         t0 = time.monotonic()
         for b in range(0, len(order), config.batch_size):
-            batch = [training_sample(read_labelled_image(train_files[i]), rng, config.augment, window=config.window)
+            batch = [training_sample(read_labelled_image(train_files[i]), rng, config.augment, window=config.window,
+                                     pixels_per_metre=scale, scale_jitter=config.scale_jitter)
                      for i in order[b:b + config.batch_size]]
             x = torch.from_numpy(np.stack([s[0] for s in batch])).to(config.device)
             y = torch.from_numpy(np.stack([s[1] for s in batch])).to(config.device)
@@ -389,7 +422,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
             if bar is not None:
                 bar.update(min(b + config.batch_size, len(order)), f"loss {np.mean(losses[-20:]):.4f}")
         model.eval()
-        val = evaluate(network_for_eval(model, f"epoch {epoch + 1}"), val_files) if val_files else None
+        val = evaluate(network_for_eval(model, f"epoch {epoch + 1}", scale), val_files) if val_files else None
         entry = {
             "epoch": epoch + 1,
             "lr": lr,
@@ -483,14 +516,16 @@ def format_table(rows: dict) -> str:
 
 
 def training_scale(data_folder: Path) -> float:
-    """The table's pixels per metre in the training images (one camera for the whole set)."""
-    from perception.preprocess import table_pixels_per_metre
-
-    first = next(iter(sorted((Path(data_folder) / "train").glob("*_RGB.png"))), None)
-    if first is None:
+    """The table's pixels per metre the network trains at: the median over the training images (one value
+    when one camera took them all; the randomised world's cameras each have their own)."""
+    files = sorted((Path(data_folder) / "train").glob("*_RGB.png"))
+    if not files:
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_folder}/train holds no *_RGB.png image")
-    image = read_labelled_image(first)
-    return table_pixels_per_metre(image.depth, image.K, image.T_base_camera)
+    scales = []
+    for rgb in files:
+        image = read_labelled_image(rgb)
+        scales.append(table_pixels_per_metre(image.depth, image.K, image.T_base_camera))
+    return float(np.median(scales))
 
 
 def weights_metadata(weights: Path, config: TrainConfig, result: dict, table: dict, data_manifest: dict,
