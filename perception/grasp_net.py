@@ -281,7 +281,7 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     return {k: v.float() if v.is_floating_point() else v for k, v in tensors.items()}
 
 
-def _training_scale(weights: Path) -> float | None:
+def training_scale_of(weights: Path) -> float | None:
     """input.pixels_per_metre of the metadata next to ``weights`` (None when there is none or it says none)."""
     metadata = weights.with_suffix(".json")
     if not metadata.is_file():
@@ -383,7 +383,7 @@ class GraspNetwork:
         model = network_from_state_dict(read_checkpoint(path), source=str(path))
         configure_threads(num_threads)
         return cls(model, str(path), fold=fold, channels_last=channels_last, postprocess=postprocess,
-                   pixels_per_metre=_training_scale(path))
+                   pixels_per_metre=training_scale_of(path))
 
     @classmethod
     def untrained(cls, channel_size: int = 16, seed: int = 0, **kwargs) -> "GraspNetwork":

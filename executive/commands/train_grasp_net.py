@@ -84,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
         accuracy_table,
         format_table,
         train,
-        training_scale, weights_metadata,
+        sample_scale, weights_metadata,
     )
 
     if args.generate is None and args.out is None and not args.trials:
@@ -139,10 +139,10 @@ def run(args: argparse.Namespace) -> int:
         manifest = json.loads(manifest_file.read_text()) if manifest_file.is_file() else {}
         if manifest.get("command") and manifest["command"] not in commands:
             commands = [manifest["command"]] + commands
-        table = accuracy_table(args.out, args.data, args.reference)
+        scale = sample_scale(args.data, config)
+        table = accuracy_table(args.out, args.data, args.reference, pixels_per_metre=scale)
         print(format_table(table))
-        metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands,
-                                    training_scale(args.data))
+        metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands, scale)
         metadata_file.write_text(json.dumps(metadata, indent=1) + "\n")
         print(f"wrote {args.out} and {metadata_file}")
     except PerceptionError as exc:

@@ -34,7 +34,7 @@ from perception.errors import PerceptionError, PerceptionReason
 from perception.training.devices import on_cpu
 from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
 from perception.grasp_net import (INPUT_CHANNELS, GenerativeResnet, GraspNetwork, network_from_state_dict, read_checkpoint,
-                                  save_state_dict)
+                                  save_state_dict, training_scale_of)
 from perception.lift import pixels_for_distance
 from perception.metric import grasp_matches
 from perception.postprocess import PostprocessParams, net_targets, wrap_angle
@@ -304,7 +304,7 @@ class TrainConfig:
     max_val_images: int | None = None
     device: str = "cpu"  # torch device of the model and batches; the weights are written as CPU tensors
     scale_jitter: float = 0.0  # pixel-scale augmentation: each sample's scale times a factor in [1 - j, 1 + j]
-    init: str | None = None  # weights to start from (fine-tuning) instead of a random initialisation
+    init: str | None = None  # weights to start from (fine-tuning), which keeps the pixel scale they were trained at
 
 
 class Progress:
@@ -370,7 +370,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     val_files = list_images(data_dir, "val")[: config.max_val_images]
     if not train_files:
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_dir}/train holds no *_RGB.png images: generate the data first")
-    scale = training_scale(data_dir)
+    scale = sample_scale(data_dir, config)
     torch.set_num_threads(config.num_threads)
     torch.manual_seed(config.seed)
     model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout)
@@ -477,9 +477,10 @@ def network_latency_ms(network: GraspNetwork, frame, repeats: int = 30) -> dict:
 
 
 def accuracy_table(weights: str | Path, data_dir: str | Path, reference: str | Path | None = None,
-                   latency_repeats: int = 30) -> dict:
+                   latency_repeats: int = 30, pixels_per_metre: float | None = None) -> dict:
     """Held-out-object (test) and image-split (val) accuracy, raw and corrected, of ``weights`` and the reference
-    checkpoint on the same images, plus the network latency of both on one test frame."""
+    checkpoint on the same images, plus the network latency of both on one test frame. ``pixels_per_metre``:
+    the scale ``weights`` were trained at, when its metadata is not written yet (``sample_scale``)."""
     test_files = list_images(data_dir, "test")
     val_files = list_images(data_dir, "val")
     rows = {}
@@ -489,6 +490,8 @@ def accuracy_table(weights: str | Path, data_dir: str | Path, reference: str | P
     frame = frame_of(read_labelled_image(test_files[0]))
     for name, path in models.items():
         network = GraspNetwork.load(path)
+        if name == "ours" and pixels_per_metre is not None:
+            network.pixels_per_metre = pixels_per_metre
         rows[name] = {
             "weights": str(path),
             "channel_size": network.channel_size,
@@ -513,6 +516,14 @@ def format_table(rows: dict) -> str:
                          f"{100 * r['corrected_label_margin_accuracy']:.1f}% | "
                          f"{row['latency']['forward_median_ms']:.1f} |")
     return "\n".join(lines)
+
+
+def sample_scale(data_folder: Path, config: TrainConfig) -> float:
+    """The table's pixels per metre every training sample is shown at (and the weights' metadata names):
+    that of the ``config.init`` weights when fine-tuning, so the network keeps the scale it learnt, else the
+    training images' own (``training_scale``)."""
+    start = training_scale_of(Path(config.init)) if config.init is not None else None
+    return start if start is not None else training_scale(data_folder)
 
 
 def training_scale(data_folder: Path) -> float:
