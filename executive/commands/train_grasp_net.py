@@ -89,6 +89,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None and not args.trials:
         raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
+    if args.init is not None and not args.init.is_file():
+        raise UserError(f"--init {args.init}: no such weights file; give the weights to fine-tune, "
+                        "e.g. perception/weights/grasp_net.pt")
     arguments.check_sharding(args)
     arguments.check_device(args)
     try:

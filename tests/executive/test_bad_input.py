@@ -38,6 +38,9 @@ def exit_and_stderr(argv, capsys) -> tuple[int, list[str]]:
     (["eval", "--seed", "99999999999"], "--seed: must be 0..4294967295"),
     (["scene", "--seed", "-3", "--out", "x"], "--seed: must be 0..4294967295, got -3"),
     (["train-grasp-net", "--data", "x", "--lr", "nan"], "--lr: must be a finite number in (0, 10]"),
+    (["train-grasp-net", "--data", "x", "--scale-jitter", "0.9"], "--scale-jitter: must be a finite number in [0, 0.5]"),
+    (["train-grasp-net", "--data", "x", "--out", "w.pt", "--init", "/nonexistent/w.pt"],
+     "--init /nonexistent/w.pt: no such weights file"),
 ])
 def test_bad_command_line_values_get_one_line_and_exit_2(argv, says, capsys):
     code, err = exit_and_stderr(argv, capsys)
