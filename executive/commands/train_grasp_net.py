@@ -13,6 +13,8 @@ fine-tuned on it with pixel-scale augmentation::
 
     executive train-grasp-net --data /work/data/grasp_rw --generate 1200 --world randomised --objects household
     executive train-grasp-net --data /work/data/grasp_rw --out /work/runs/grasp_rw.pt --init perception/weights/grasp_net.pt --scale-jitter 0.15
+
+and ``--extra-data /work/data/grasp`` trains on the plain set beside it.
 """
 from __future__ import annotations
 
@@ -62,6 +64,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "[1-J, 1+J] (default 0)")
     parser.add_argument("--init", type=Path, metavar="WEIGHTS",
                         help="start from these weights (fine-tuning) instead of a random initialisation")
+    parser.add_argument("--extra-data", type=Path, nargs="+", default=[], metavar="DIR",
+                        help="more data folders whose train and val images join --data's in training (the accuracy "
+                             "table stays on --data's test and val images), e.g. the plain and the randomised sets")
     parser.add_argument("--run-dir", type=Path, help="checkpoint and per-epoch log folder (default DATA/runs)")
     parser.add_argument("--reference", type=Path, default=DEFAULT_REFERENCE,
                         help="checkpoint evaluated on the same held-out data for comparison (default: the shared Cornell GR-ConvNet)")
@@ -89,6 +94,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.generate is None and args.out is None and not args.trials:
         raise UserError("nothing to do: give --generate N to render data, --trials N to check labels, and/or --out FILE to train")
+    for folder in args.extra_data:
+        if not (folder / "train").is_dir():
+            raise UserError(f"--extra-data {folder}: no train/ folder there; render it with "
+                            f"`executive train-grasp-net --generate N --data {folder}`")
     if args.init is not None and not args.init.is_file():
         raise UserError(f"--init {args.init}: no such weights file; give the weights to fine-tune, "
                         "e.g. perception/weights/grasp_net.pt")
@@ -127,7 +136,8 @@ def run(args: argparse.Namespace) -> int:
         config = TrainConfig(epochs=args.epochs, batch_size=args.batch_size, learning_rate=args.lr,
                              channel_size=args.channel_size, seed=args.seed, num_threads=args.threads,
                              device=args.device, scale_jitter=args.scale_jitter,
-                             init=None if args.init is None else str(args.init))
+                             init=None if args.init is None else str(args.init),
+                             extra_data=tuple(str(folder) for folder in args.extra_data))
         metadata_file = Path(args.out).with_suffix(".json")
         if args.evaluate_only:
             if not metadata_file.is_file():

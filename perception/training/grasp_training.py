@@ -305,6 +305,7 @@ class TrainConfig:
     device: str = "cpu"  # torch device of the model and batches; the weights are written as CPU tensors
     scale_jitter: float = 0.0  # pixel-scale augmentation: each sample's scale times a factor in [1 - j, 1 + j]
     init: str | None = None  # weights to start from (fine-tuning), which keeps the pixel scale they were trained at
+    extra_data: tuple[str, ...] = ()  # more data folders whose train and val images join the data folder's
 
 
 class Progress:
@@ -366,10 +367,8 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     run_dir.mkdir(parents=True, exist_ok=True)
     checkpoint_path = run_dir / "checkpoint.pt"
     log_path = run_dir / "train.log"
-    train_files = list_images(data_dir, "train")
-    val_files = list_images(data_dir, "val")[: config.max_val_images]
-    if not train_files:
-        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_dir}/train holds no *_RGB.png images: generate the data first")
+    train_files = training_images(data_dir, config, "train")
+    val_files = training_images(data_dir, config, "val")[: config.max_val_images]
     scale = sample_scale(data_dir, config)
     torch.set_num_threads(config.num_threads)
     torch.manual_seed(config.seed)
@@ -518,22 +517,24 @@ def format_table(rows: dict) -> str:
     return "\n".join(lines)
 
 
+def training_images(data_folder: Path, config: TrainConfig, split: str) -> list[Path]:
+    """The images of ``split`` that training reads: the data folder's, then those of ``config.extra_data``."""
+    files = [rgb for folder in (data_folder, *config.extra_data) for rgb in list_images(folder, split)]
+    if split == "train" and not files:
+        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_folder}/train holds no *_RGB.png images: generate the data first")
+    return files
+
+
 def sample_scale(data_folder: Path, config: TrainConfig) -> float:
     """The table's pixels per metre every training sample is shown at (and the weights' metadata names):
     that of the ``config.init`` weights when fine-tuning, so the network keeps the scale it learnt, else the
-    training images' own (``training_scale``)."""
+    training images' own (the median over them: one value when one camera took them all; the randomised
+    world's cameras each have their own)."""
     start = training_scale_of(Path(config.init)) if config.init is not None else None
-    return start if start is not None else training_scale(data_folder)
-
-
-def training_scale(data_folder: Path) -> float:
-    """The table's pixels per metre the network trains at: the median over the training images (one value
-    when one camera took them all; the randomised world's cameras each have their own)."""
-    files = sorted((Path(data_folder) / "train").glob("*_RGB.png"))
-    if not files:
-        raise PerceptionError(PerceptionReason.BAD_DATASET, f"{data_folder}/train holds no *_RGB.png image")
+    if start is not None:
+        return start
     scales = []
-    for rgb in files:
+    for rgb in training_images(data_folder, config, "train"):
         image = read_labelled_image(rgb)
         scales.append(table_pixels_per_metre(image.depth, image.K, image.T_base_camera))
     return float(np.median(scales))

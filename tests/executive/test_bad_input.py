@@ -41,6 +41,8 @@ def exit_and_stderr(argv, capsys) -> tuple[int, list[str]]:
     (["train-grasp-net", "--data", "x", "--scale-jitter", "0.9"], "--scale-jitter: must be a finite number in [0, 0.5]"),
     (["train-grasp-net", "--data", "x", "--out", "w.pt", "--init", "/nonexistent/w.pt"],
      "--init /nonexistent/w.pt: no such weights file"),
+    (["train-grasp-net", "--data", "x", "--out", "w.pt", "--extra-data", "/nonexistent/set"],
+     "--extra-data /nonexistent/set: no train/ folder there"),
 ])
 def test_bad_command_line_values_get_one_line_and_exit_2(argv, says, capsys):
     code, err = exit_and_stderr(argv, capsys)

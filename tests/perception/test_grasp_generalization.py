@@ -13,7 +13,7 @@ from perception.grasp_net import save_state_dict
 from perception.preprocess import table_pixels_per_metre
 from perception.training.grasp_data import (HELD_OUT_FAMILIES, GeneratorParams, generate_dataset, list_images,
                                             read_labelled_image)
-from perception.training.grasp_training import TrainConfig, train, training_sample
+from perception.training.grasp_training import TrainConfig, sample_scale, train, training_images, training_sample
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures" / "grasp_data"
 
@@ -88,3 +88,23 @@ def test_fine_tuning_starts_from_the_given_weights(tmp_path):
     from perception.errors import PerceptionError
     with pytest.raises(PerceptionError, match="--channel-size 4"):
         train(FIXTURES, tmp_path / "x.pt", wrong, run_dir=tmp_path / "x", log=lambda line: None, progress=False)
+
+
+def test_extra_data_folders_join_the_training_and_the_scale(tmp_path):
+    import shutil
+
+    shutil.copytree(FIXTURES, tmp_path / "a")
+    randomised = tmp_path / "rw"
+    generate_dataset(randomised, GeneratorParams(n_train=2, n_val=1, n_test=1, seed=6, scene_kinds=("single",),
+                                                 world="randomised"), log=lambda line: None)
+    alone, both = TrainConfig(), TrainConfig(extra_data=(str(randomised),))
+    assert training_images(tmp_path / "a", both, "train") == [*list_images(tmp_path / "a", "train"),
+                                                             *list_images(randomised, "train")]
+    assert len(training_images(tmp_path / "a", both, "val")) == len(list_images(tmp_path / "a", "val")) + 1
+    # One camera: its own scale; with the randomised cameras beside it, the median of all of them.
+    image = read_labelled_image(list_images(tmp_path / "a", "train")[0])
+    assert sample_scale(tmp_path / "a", alone) == table_pixels_per_metre(image.depth, image.K, image.T_base_camera)
+    scales = [table_pixels_per_metre(i.depth, i.K, i.T_base_camera)
+              for i in map(read_labelled_image, training_images(tmp_path / "a", both, "train"))]
+    assert sample_scale(tmp_path / "a", both) == pytest.approx(float(np.median(scales)))
+    assert len({round(x) for x in scales}) > 1  # the randomised cameras' scales are among them
