@@ -107,18 +107,21 @@ class CropTransform:
         return cv2.resize(patch, (self.out_size, self.out_size), interpolation=interpolation)
 
 
-def table_pixels_per_metre(depth: np.ndarray, K: np.ndarray, T_base_camera: np.ndarray | None = None) -> float:
+def table_pixels_per_metre(depth: np.ndarray | None, K: np.ndarray, T_base_camera: np.ndarray | None = None) -> float:
     """Camera pixels per metre on the table where the optical axis meets it.
 
     The distance is that of the table plane (base z = 0) along the optical axis when the camera pose is
-    known and looks down at it; otherwise (a dataset image without calibration) the median valid depth of
-    the image's central square, which is mostly table.
+    known and looks down at it (``depth`` is then not read and may be None); otherwise (a dataset image
+    without calibration) the median valid depth of the image's central square, which is mostly table.
     """
     K = np.asarray(K)
     focal = float(K[1, 1])
     T = known_plane(T_base_camera)
     if T is not None and T[2, 2] < -0.1:  # the optical axis (camera z) points down at the table
         return focal / pixel_ray_depth_at_height(K[0, 2], K[1, 2], 0.0, K, T)
+    if depth is None:
+        raise PerceptionError(PerceptionReason.NO_DEPTH, "the camera pose does not look down at the table: give the "
+                                                         "depth image to measure the scale from")
     h, w = depth.shape
     side = min(h, w) // 2
     centre = depth[(h - side) // 2 : (h + side) // 2, (w - side) // 2 : (w + side) // 2]

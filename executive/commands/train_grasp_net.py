@@ -152,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
         manifest = json.loads(manifest_file.read_text()) if manifest_file.is_file() else {}
         if manifest.get("command") and manifest["command"] not in commands:
             commands = [manifest["command"]] + commands
-        scale = sample_scale(args.data, config)
+        scale = result.get("pixels_per_metre") or sample_scale(args.data, config)  # --evaluate-only: measured here
         table = accuracy_table(args.out, args.data, args.reference, pixels_per_metre=scale)
         print(format_table(table))
         metadata = weights_metadata(Path(args.out), config, result, table, manifest, commands, scale)

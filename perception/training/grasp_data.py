@@ -372,16 +372,28 @@ def write_labelled_image(folder: str | Path, image: LabelledImage) -> Path:
     return rgb_path
 
 
-def read_labelled_image(rgb_path: str | Path) -> LabelledImage:
-    """Read an image written by :func:`write_labelled_image` (give its ``*_RGB.png`` path)."""
+def _image_metadata(rgb_path: str | Path) -> tuple[str, dict]:
+    """(path without ``_RGB.png``, the ``*_objects.json`` beside it) of an image of a grasp data set."""
     rgb_path = Path(rgb_path)
     if not rgb_path.name.endswith("_RGB.png"):
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{rgb_path}: not a *_RGB.png file of a grasp data set")
     base = str(rgb_path)[: -len("_RGB.png")]
     try:
-        meta = json.loads(Path(f"{base}_objects.json").read_text())
+        return base, json.loads(Path(f"{base}_objects.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise PerceptionError(PerceptionReason.BAD_DATASET, f"{base}_objects.json: cannot read the image's labels ({exc}); regenerate the data") from exc
+
+
+def read_camera(rgb_path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """(K, T_base_camera) of an image of a grasp data set, without reading its pixels."""
+    _, meta = _image_metadata(rgb_path)
+    return np.array(meta["K"]), np.array(meta["T_base_camera"])
+
+
+def read_labelled_image(rgb_path: str | Path) -> LabelledImage:
+    """Read an image written by :func:`write_labelled_image` (give its ``*_RGB.png`` path)."""
+    rgb_path = Path(rgb_path)
+    base, meta = _image_metadata(rgb_path)
     bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
     depth = cv2.imread(f"{base}_perfect_depth.tiff", cv2.IMREAD_UNCHANGED)
     seg = cv2.imread(f"{base}_segmentation.png", cv2.IMREAD_UNCHANGED)

@@ -32,7 +32,7 @@ import torch.nn.functional as F
 from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError, PerceptionReason
 from perception.training.devices import on_cpu
-from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_labelled_image
+from perception.training.grasp_data import LabelledImage, LabelParams, list_images, read_camera, read_labelled_image
 from perception.grasp_net import (INPUT_CHANNELS, GenerativeResnet, GraspNetwork, network_from_state_dict, read_checkpoint,
                                   save_state_dict, training_scale_of)
 from perception.lift import pixels_for_distance
@@ -374,11 +374,11 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
     torch.manual_seed(config.seed)
     model = GenerativeResnet(INPUT_CHANNELS, config.channel_size, dropout_prob=config.dropout)
     if config.init is not None:
-        start = read_checkpoint(config.init)
-        if int(start["conv1.weight"].shape[0]) != config.channel_size:
+        start = network_from_state_dict(read_checkpoint(config.init), source=str(config.init))
+        if start.channel_size != config.channel_size:
             raise PerceptionError(PerceptionReason.BAD_WEIGHTS, f"--init {config.init} has channel size "
-                                  f"{int(start['conv1.weight'].shape[0])}: train with --channel-size {int(start['conv1.weight'].shape[0])}")
-        model.load_state_dict(network_from_state_dict(start, source=str(config.init)).state_dict())
+                                  f"{start.channel_size}: train with --channel-size {start.channel_size}")
+        model.load_state_dict(start.state_dict())
     model = model.to(config.device)
     optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
     history: list[dict] = []
@@ -445,7 +445,7 @@ def train(data_dir: str | Path, out: str | Path, config: TrainConfig = TrainConf
         torch.save(on_cpu({"model": model.state_dict(), "optimizer": optimiser.state_dict(), "epoch": epoch,
                            "history": history, "best": best, "config": asdict(config)}), checkpoint_path)
     return {"history": history, "best_epoch": best["epoch"] if best else None, "checkpoint": str(checkpoint_path),
-            "log": str(log_path)}
+            "log": str(log_path), "pixels_per_metre": scale}
 
 
 # ---------------------------------------------------------------- report
@@ -533,10 +533,8 @@ def sample_scale(data_folder: Path, config: TrainConfig) -> float:
     start = training_scale_of(Path(config.init)) if config.init is not None else None
     if start is not None:
         return start
-    scales = []
-    for rgb in training_images(data_folder, config, "train"):
-        image = read_labelled_image(rgb)
-        scales.append(table_pixels_per_metre(image.depth, image.K, image.T_base_camera))
+    # The rendered sets' cameras are calibrated: K and the pose give the scale without reading any pixel.
+    scales = [table_pixels_per_metre(None, *read_camera(rgb)) for rgb in training_images(data_folder, config, "train")]
     return float(np.median(scales))
 
 
