@@ -20,6 +20,17 @@
   ``finger_clearance`` on each side, until the neighbour is out of the sweep;
   when none clears it, the grasp is refused with reason ``fingers_blocked``,
   so the tree tries another grasp.
+- An open box or tray grasped across its middle: the centre's depth is its
+  inner floor, and a grasp across one 4 mm wall slips. When the mask along
+  the grasp axis (as far as the fingers open) rises more than
+  ``min_finger_depth`` above the centre on both sides of it, and
+  the mask's outline fills its minimum-area rectangle (``box_fill``), the
+  grasp becomes the whole-box grasp: across the box's narrow side, through
+  its middle, opening to that side plus ``finger_clearance`` a side, with
+  the walls' tops as the object's top, so the fingers reach down outside the
+  walls. Round containers (a mug, a bowl) keep their grasp: their curved
+  walls slip out of a whole-object grasp (docs/results.md), and a disc fills
+  only pi/4 of its rectangle.
 - Orientation: z axis = approach, straight down (base -z); x axis = closing
   direction = the image grasp axis back-projected at the object's depth and
   projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
@@ -63,6 +74,8 @@ class LiftParams:
     min_finger_depth: float = 0.01  # m below the object's top the fingers must reach to grip it
     finger_clearance: float = 0.008  # m left between a finger and the object when the opening is narrowed
     narrowing_step: float = 0.005  # m the opening shrinks per try when a finger would land on a neighbour
+    box_fill: float = 0.9  # of its min-area rectangle an outline must fill to be a box (a disc fills pi/4)
+    rim_percentile: float = 95.0  # of the mask's heights: an open box's wall tops, robust to depth noise
 
 
 def _mask_of(mask: TargetMask | np.ndarray | None, shape) -> np.ndarray | None:
@@ -232,6 +245,57 @@ def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, open
     return max(floors) if floors else None
 
 
+def _box_outline(mask: np.ndarray, fill: float) -> np.ndarray | None:
+    """The corners (4, 2) px of the mask's minimum-area rectangle when its largest outline fills at least
+    ``fill`` of it (a box seen from above), else None."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    outline = max(contours, key=cv2.contourArea)
+    rect = cv2.minAreaRect(outline)
+    w, h = rect[1]
+    if w * h <= 0 or cv2.contourArea(outline) < fill * w * h:
+        return None
+    return cv2.boxPoints(rect)
+
+
+def _open_box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float, top: float,
+                    max_opening_px: float, params: LiftParams) -> tuple[Grasp2D, float] | None:
+    """The whole-box grasp of an open box whose floor ``grasp`` is centred on: (the grasp across the box's
+    narrow side through its middle, the walls' top z), or None when the mask along the grasp axis, within the
+    gripper's reach, does not rise to a wall on both sides of the centre, the mask is no box, or the box is
+    wider than the gripper opens."""
+    vs, us = np.nonzero(mask)
+    du, dv = us - grasp.center[0], vs - grasp.center[1]
+    along = du * math.cos(grasp.angle) + dv * math.sin(grasp.angle)
+    across = -du * math.sin(grasp.angle) + dv * math.cos(grasp.angle)
+    px_per_m = _pixels_per_metre(frame, z_cam)
+    d = frame.depth[vs, us]
+    on_path = (np.abs(across) <= params.finger_width * px_per_m / 2) & (np.abs(along) <= max_opening_px / 2) \
+        & np.isfinite(d) & (d > 0)
+    for side in (along < 0, along > 0):
+        wall = on_path & side
+        if wall.sum() < params.min_finger_pixels:
+            return None
+        heights = back_project(frame, us[wall], vs[wall], d[wall])[:, 2]
+        if float(np.percentile(heights, params.rim_percentile)) - top <= params.min_finger_depth:
+            return None
+    corners = _box_outline(mask, params.box_fill)
+    if corners is None:
+        return None
+    edges = [corners[1] - corners[0], corners[2] - corners[1]]
+    narrow = min(edges, key=np.linalg.norm)
+    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * px_per_m
+    if width > max_opening_px:
+        return None
+    valid = np.isfinite(d) & (d > 0)
+    rim = float(np.percentile(back_project(frame, us[valid], vs[valid], d[valid])[:, 2], params.rim_percentile))
+    centre = corners.mean(axis=0)
+    angle = math.atan2(float(narrow[1]), float(narrow[0]))
+    angle += math.pi if angle <= -math.pi / 2 else -math.pi if angle > math.pi / 2 else 0.0  # into (-pi/2, pi/2]
+    return Grasp2D((float(centre[0]), float(centre[1])), angle, width, grasp.quality), rim
+
+
 def _half_extent_px(mask: np.ndarray, center, angle: float, half_band_px: float) -> float:
     """How far (px) the mask reaches from ``center`` along the grasp axis, within a finger-wide band."""
     vs, us = np.nonzero(mask)
@@ -273,8 +337,18 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
                                            f"{grasp.width:.1f} px: the fingers would not open; try another grasp")
     m = _mask_of(mask, frame.depth.shape)
     z_cam = centre_depth(frame, grasp.center, m, params)
+    rim = None
+    if m is not None:
+        max_opening_px = max_opening * _pixels_per_metre(frame, z_cam)
+        floor_z = float(back_project(frame, *grasp.center, z_cam)[2])
+        box = _open_box_grasp(frame, m, grasp, z_cam, floor_z, max_opening_px, params)
+        if box is not None:
+            grasp, rim = box
+            z_cam = centre_depth(frame, grasp.center, m, params)
     u, v = grasp.center
     top = back_project(frame, u, v, z_cam)
+    if rim is not None:
+        top[2] = rim  # the fingers close on the walls, reaching down outside them
 
     half = grasp.width / 2.0
     du, dv = math.cos(grasp.angle) * half, math.sin(grasp.angle) * half

@@ -183,3 +183,30 @@ def test_a_plate_thinner_than_the_finger_depth_is_gripped_just_above_the_table_u
     with pytest.raises(PerceptionError) as info:
         lift_grasp(grasp, block, plate, params=params)
     assert info.value.reason == "fingers_blocked"
+
+
+
+def test_a_grasp_centred_on_an_open_boxs_floor_becomes_the_whole_box_grasp_and_a_mugs_stays_refused():
+    """The box's walls are 4 mm thick: a grasp across its middle closes on the walls from outside, across the
+    narrow side. A mug's floor grasp keeps the refusal: its round wall slips out of a whole-object grasp."""
+    from hardware.sim import ObjectSpec, SceneSpec, SimWorkcell
+
+    yaw = 0.4  # the canonical open box: 9 cm along its x axis, 6.4 cm along y, 4 cm tall
+    box_spec = ObjectSpec("open_box", (0.02, -0.46, None), (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))
+    with SimWorkcell(SceneSpec("containers", 0, (box_spec, ObjectSpec("mug", (-0.12, -0.38, None)))), seed=3) as cell:
+        frame = cell.camera.capture()
+        ids = cell.segmentation()
+        box, mug = cell.objects
+        T_box, T_mug = cell.object_pose(box), cell.object_pose(mug)
+    floor_u, floor_v, _ = project(frame, [*T_box[:2, 3], 0.008])
+    # A diagonal grasp of the floor, 40 px wide, as the network gives it.
+    pose = lift_grasp(Grasp2D((floor_u + 3.0, floor_v - 2.0), math.radians(35), 40.0, 0.9), frame, ids == box.id)
+    assert abs(float(pose.T_base_grasp[:2, 0] @ T_box[:2, 1])) > math.cos(math.radians(5))  # across the narrow side
+    np.testing.assert_allclose(pose.position[:2], T_box[:2, 3], atol=0.005)  # through its middle
+    assert 0.015 < pose.position[2] < 0.03  # below the 4 cm rim, well above the 8 mm floor
+    assert 0.064 < pose.opening < 0.064 + 2 * LiftParams().finger_clearance + 0.01
+
+    mug_u, mug_v, _ = project(frame, [*T_mug[:2, 3], 0.006])
+    with pytest.raises(PerceptionError) as info:
+        lift_grasp(Grasp2D((mug_u, mug_v), 0.0, 90.0, 0.9), frame, ids == mug.id)  # across the whole mug
+    assert info.value.reason == "fingers_blocked"
