@@ -20,17 +20,20 @@
   ``finger_clearance`` on each side, until the neighbour is out of the sweep;
   when none clears it, the grasp is refused with reason ``fingers_blocked``,
   so the tree tries another grasp.
-- An open box or tray grasped across its middle: the centre's depth is its
-  inner floor, and a grasp across one 4 mm wall slips. When the mask along
-  the grasp axis (as far as the fingers open) rises more than
-  ``min_finger_depth`` above the centre on both sides of it, and
-  the mask's outline fills its minimum-area rectangle (``box_fill``), the
-  grasp becomes the whole-box grasp: across the box's narrow side, through
-  its middle, opening to that side plus ``finger_clearance`` a side, with
-  the walls' tops as the object's top, so the fingers reach down outside the
-  walls. Round containers (a mug, a bowl) keep their grasp: their curved
-  walls slip out of a whole-object grasp (docs/results.md), and a disc fills
-  only pi/4 of its rectangle.
+- The whole-box grasp, for an open box or tray and for a plate: when the
+  mask's outline fills its minimum-area rectangle (``box_fill``; a disc
+  fills pi/4), its narrow side fits the opening, and the object is either
+  lower than ``plate_height`` or an open box grasped on its floor (the mask
+  along the grasp axis, as far as the fingers open, rises more than
+  ``min_finger_depth`` above the centre on both sides), the grasp becomes
+  the one across the narrow side, through the middle, opening to that side
+  plus ``finger_clearance`` a side, with the walls' or the plate's top
+  (``rim_percentile`` of the mask's heights) as the object's top, so the
+  fingers reach down outside the walls. A grasp across one 4 mm wall, one
+  corner or one end of a plate slips. When a neighbour blocks the
+  whole-box grasp, the grasp as given is lifted instead. Round containers
+  (a mug, a bowl) keep their grasp: their curved walls slip out of a
+  whole-object grasp (docs/results.md).
 - Orientation: z axis = approach, straight down (base -z); x axis = closing
   direction = the image grasp axis back-projected at the object's depth and
   projected onto the table, with its yaw wrapped to (-pi/2, pi/2] (a parallel
@@ -75,6 +78,7 @@ class LiftParams:
     finger_clearance: float = 0.008  # m left between a finger and the object when the opening is narrowed
     narrowing_step: float = 0.005  # m the opening shrinks per try when a finger would land on a neighbour
     box_fill: float = 0.9  # of its min-area rectangle an outline must fill to be a box (a disc fills pi/4)
+    plate_height: float = 0.02  # m: lower than this, an object is gripped by its top few mm (a plate)
     rim_percentile: float = 95.0  # of the mask's heights: an open box's wall tops, robust to depth noise
 
 
@@ -187,18 +191,21 @@ def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParam
 
 
 def _thin_on_support(frame: RGBDFrame, mask: np.ndarray, floor: float, params: LiftParams) -> bool:
-    """Whether the object is thinner than ``min_finger_depth`` (and the depth noise) above the surface it stands
-    on, and the fingers' floor is that surface: a plate on the table, which the fingers may only grip at
+    """Whether the object stands less than ``min_finger_depth`` (and the depth noise) above the surface around
+    it, and the fingers' floor is that surface: a plate on the table, which the fingers may only grip at
     ``min_clearance`` above it, not a neighbour. Taller objects (a cup whose grasp centre is its inner floor
     included) keep the refusal."""
-    support = _support_height(frame, mask, params)
-    if floor > support + SUPPORT_NOISE:
-        return False
+    return floor <= _support_height(frame, mask, params) + SUPPORT_NOISE \
+        and _height_above_support(frame, mask, params) < params.min_finger_depth + SUPPORT_NOISE
+
+
+def _height_above_support(frame: RGBDFrame, mask: np.ndarray, params: LiftParams) -> float:
+    """How high (m) the object's top (95th percentile) stands above the surface around it; 0 without depth."""
     vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
     if len(vs) == 0:
-        return False
+        return 0.0
     heights = back_project(frame, us, vs, frame.depth[vs, us])[:, 2]
-    return float(np.percentile(heights, 95)) - support < params.min_finger_depth + SUPPORT_NOISE
+    return float(np.percentile(heights, 95)) - _support_height(frame, mask, params)
 
 
 def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, opening_px: float,
@@ -259,37 +266,41 @@ def _box_outline(mask: np.ndarray, fill: float) -> np.ndarray | None:
     return cv2.boxPoints(rect)
 
 
-def _open_box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float, top: float,
-                    max_opening_px: float, params: LiftParams) -> tuple[Grasp2D, float] | None:
-    """The whole-box grasp of an open box whose floor ``grasp`` is centred on: (the grasp across the box's
-    narrow side through its middle, the walls' top z), or None when the mask along the grasp axis, within the
-    gripper's reach, does not rise to a wall on both sides of the centre, the mask is no box, or the box is
-    wider than the gripper opens."""
-    vs, us = np.nonzero(mask)
-    du, dv = us - grasp.center[0], vs - grasp.center[1]
-    along = du * math.cos(grasp.angle) + dv * math.sin(grasp.angle)
-    across = -du * math.sin(grasp.angle) + dv * math.cos(grasp.angle)
-    px_per_m = _pixels_per_metre(frame, z_cam)
-    d = frame.depth[vs, us]
-    on_path = (np.abs(across) <= params.finger_width * px_per_m / 2) & (np.abs(along) <= max_opening_px / 2) \
-        & np.isfinite(d) & (d > 0)
-    for side in (along < 0, along > 0):
-        wall = on_path & side
-        if wall.sum() < params.min_finger_pixels:
-            return None
-        heights = back_project(frame, us[wall], vs[wall], d[wall])[:, 2]
-        if float(np.percentile(heights, params.rim_percentile)) - top <= params.min_finger_depth:
-            return None
+def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float, max_opening_px: float,
+               params: LiftParams) -> tuple[Grasp2D, float] | None:
+    """The whole-box grasp of an open box whose floor ``grasp`` is centred on, or of a rectangular plate:
+    (the grasp across the narrow side through the middle, the z of the walls' or the plate's top).
+
+    None when the mask is no box, the box is wider than the gripper opens, or it is neither thin nor an
+    open box: the mask along the grasp axis, within the gripper's reach, does not rise to a wall on both
+    sides of the centre.
+    """
     corners = _box_outline(mask, params.box_fill)
     if corners is None:
         return None
+    vs, us = np.nonzero(mask)
+    d = frame.depth[vs, us]
+    valid = np.isfinite(d) & (d > 0)
+    if valid.sum() < params.min_finger_pixels:
+        return None
+    heights = back_project(frame, us[valid], vs[valid], d[valid])[:, 2]
+    rim = float(np.percentile(heights, params.rim_percentile))
+    if _height_above_support(frame, mask, params) >= params.plate_height:
+        centre_z = float(back_project(frame, *grasp.center, z_cam)[2])
+        du, dv = us[valid] - grasp.center[0], vs[valid] - grasp.center[1]
+        along = du * math.cos(grasp.angle) + dv * math.sin(grasp.angle)
+        across = -du * math.sin(grasp.angle) + dv * math.cos(grasp.angle)
+        on_axis = (np.abs(across) <= params.finger_width * _pixels_per_metre(frame, z_cam) / 2) \
+            & (np.abs(along) <= max_opening_px / 2)
+        for side in (on_axis & (along < 0), on_axis & (along > 0)):
+            if side.sum() < params.min_finger_pixels \
+                    or float(np.percentile(heights[side], params.rim_percentile)) - centre_z <= params.min_finger_depth:
+                return None
     edges = [corners[1] - corners[0], corners[2] - corners[1]]
     narrow = min(edges, key=np.linalg.norm)
-    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * px_per_m
+    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * _pixels_per_metre(frame, z_cam)
     if width > max_opening_px:
         return None
-    valid = np.isfinite(d) & (d > 0)
-    rim = float(np.percentile(back_project(frame, us[valid], vs[valid], d[valid])[:, 2], params.rim_percentile))
     centre = corners.mean(axis=0)
     angle = math.atan2(float(narrow[1]), float(narrow[0]))
     angle += math.pi if angle <= -math.pi / 2 else -math.pi if angle > math.pi / 2 else 0.0  # into (-pi/2, pi/2]
@@ -337,18 +348,25 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
                                            f"{grasp.width:.1f} px: the fingers would not open; try another grasp")
     m = _mask_of(mask, frame.depth.shape)
     z_cam = centre_depth(frame, grasp.center, m, params)
-    rim = None
-    if m is not None:
-        max_opening_px = max_opening * _pixels_per_metre(frame, z_cam)
-        floor_z = float(back_project(frame, *grasp.center, z_cam)[2])
-        box = _open_box_grasp(frame, m, grasp, z_cam, floor_z, max_opening_px, params)
-        if box is not None:
-            grasp, rim = box
-            z_cam = centre_depth(frame, grasp.center, m, params)
+    box = None if m is None else _box_grasp(frame, m, grasp, z_cam, max_opening * _pixels_per_metre(frame, z_cam), params)
+    if box is not None:
+        try:
+            return _pose(box[0], frame, m, box[1], max_opening, params)
+        except PerceptionError as exc:
+            if exc.reason != PerceptionReason.FINGERS_BLOCKED:
+                raise
+            # A neighbour stands where the whole-box grasp's fingers go: the grasp as given may pass beside it.
+    return _pose(grasp, frame, m, None, max_opening, params)
+
+
+def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, top_z: float | None, max_opening: float,
+          params: LiftParams) -> GraspPose:
+    """``lift_grasp`` for one grasp; ``top_z`` (base z) replaces the depth at the centre as the object's top."""
+    z_cam = centre_depth(frame, grasp.center, m, params)
     u, v = grasp.center
     top = back_project(frame, u, v, z_cam)
-    if rim is not None:
-        top[2] = rim  # the fingers close on the walls, reaching down outside them
+    if top_z is not None:
+        top[2] = top_z
 
     half = grasp.width / 2.0
     du, dv = math.cos(grasp.angle) * half, math.sin(grasp.angle) * half

@@ -210,3 +210,35 @@ def test_a_grasp_centred_on_an_open_boxs_floor_becomes_the_whole_box_grasp_and_a
     with pytest.raises(PerceptionError) as info:
         lift_grasp(Grasp2D((mug_u, mug_v), 0.0, 90.0, 0.9), frame, ids == mug.id)  # across the whole mug
     assert info.value.reason == "fingers_blocked"
+
+
+def plate_scene(neighbour: bool):
+    """A 9 x 6 cm plate, 1 cm thick, turned 0.3 rad, alone or with a 10 cm tall object 2 cm beside a long side."""
+    from hardware.sim import ObjectSpec, SceneSpec, SimWorkcell
+
+    yaw = 0.3
+    objects = [ObjectSpec("flat", (0.0, -0.45, None), (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)))]
+    if neighbour:  # beyond the plate's +y side, where a finger of the grasp across it goes down
+        side = np.array([-math.sin(yaw), math.cos(yaw)])
+        objects.append(ObjectSpec("tall", (*(np.array([0.0, -0.45]) + 0.058 * side), None)))
+    with SimWorkcell(SceneSpec("plate", 0, tuple(objects)), seed=3) as cell:
+        frame, ids = cell.camera.capture(), cell.segmentation()
+        plate = cell.objects[0]
+        return frame, ids == plate.id, cell.object_pose(plate)
+
+
+def test_a_plate_is_grasped_across_its_narrow_side_through_its_middle_and_beside_a_neighbour_as_given():
+    frame, mask, T_plate = plate_scene(neighbour=False)
+    end_u, end_v, _ = project(frame, [*(T_plate[:2, 3] + 0.03 * T_plate[:2, 0]), 0.01])  # near one end
+    grasp = Grasp2D((end_u, end_v), math.radians(-20), 60.0, 0.9)
+    pose = lift_grasp(grasp, frame, mask)
+    assert abs(float(pose.T_base_grasp[:2, 0] @ T_plate[:2, 1])) > math.cos(math.radians(5))  # across the narrow side
+    np.testing.assert_allclose(pose.position[:2], T_plate[:2, 3], atol=0.005)  # through its middle
+    assert 0.06 < pose.opening < 0.06 + 2 * LiftParams().finger_clearance + 0.01
+
+    frame, mask, T_plate = plate_scene(neighbour=True)
+    end_u, end_v, _ = project(frame, [*(T_plate[:2, 3] + 0.03 * T_plate[:2, 0]), 0.01])
+    along = image_angle_of_yaw(frame, math.atan2(T_plate[1, 0], T_plate[0, 0]), T_plate[:3, 3])
+    given = lift_grasp(Grasp2D((end_u, end_v), along, 40.0, 0.9), frame, mask)  # along the plate, away from the neighbour
+    np.testing.assert_allclose(given.position[:2], T_plate[:2, 3] + 0.03 * T_plate[:2, 0], atol=0.006)
+    assert abs(float(given.T_base_grasp[:2, 0] @ T_plate[:2, 0])) > math.cos(math.radians(5))  # the grasp as given
