@@ -271,9 +271,9 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     """The whole-box grasp of an open box whose floor ``grasp`` is centred on, or of a rectangular plate:
     (the grasp across the narrow side through the middle, the z of the walls' or the plate's top).
 
-    None when the mask is no box, the box is wider than the gripper opens, or it is neither thin nor an
-    open box: the mask along the grasp axis, within the gripper's reach, does not rise to a wall on both
-    sides of the centre.
+    None when the mask is no box, the box is wider than the gripper opens, or it is no plate (it stands
+    ``plate_height`` or more above its support) and no open box either: the mask along the grasp axis,
+    within the gripper's reach, does not rise to a wall on both sides of the centre.
     """
     corners = _box_outline(mask, params.box_fill)
     if corners is None:
