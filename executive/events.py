@@ -60,9 +60,12 @@ def encode(event: dict) -> str:
 
 
 def grasp_record(grasp: Grasp2D | None, pose: GraspPose | None) -> dict | None:
-    """A grasp in pixels and, when lifted, in the robot base frame."""
+    """A grasp in pixels and, when lifted, in the robot base frame. The pixels are those of the grasp the pose
+    was lifted from when the lift replaced ``grasp`` (an open box's or a plate's whole-box grasp)."""
     if grasp is None:
         return None
+    if pose is not None and pose.image_grasp is not None:
+        grasp = pose.image_grasp
     record = {
         "pixels": {
             "u": grasp.center[0],

@@ -24,7 +24,7 @@ class CycleSummary:
     attempts: int = 0
     timings_ms: dict[str, float] = field(default_factory=dict)  # stage name -> wall ms, summed over retries
     corrections: list[str] = field(default_factory=list)  # the correction's outcome for each candidate given it
-    raw_grasp: dict | None = None  # events.grasp_record of the latest candidate, as the network gave it
+    raw_grasp: dict | None = None  # events.grasp_record of the latest candidate, as the network gave it (lifted)
     corrected_grasp: dict | None = None  # ... of the latest corrected grasp (None when the raw one was used)
     failure: tuple[str, str] | None = None  # (reason, message) of the latest stage that failed
     perceived: bool = False  # a Perceive succeeded in this cycle (its frame is this cycle's)

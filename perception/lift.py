@@ -408,4 +408,4 @@ def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, top_z: float |
     if m is not None and m.any():
         vs, us = np.nonzero(m)
         target_center = back_project(frame, us.mean(), vs.mean(), z_cam)
-    return GraspPose(T, float(min(opening, max_opening)), target_center)
+    return GraspPose(T, float(min(opening, max_opening)), target_center, grasp)

@@ -62,11 +62,14 @@ class GraspPose:
     target_center: base-frame position of the target's centre (its mask's
     centroid), None without a mask; the place step puts this point, not the
     tool, over the drop zone, so a long object grasped at one end still lands in it.
+    image_grasp: the image grasp this pose was lifted from; the lift's whole-box grasp
+    when it replaced the one it was given (perception.lift), None when not known.
     """
 
     T_base_grasp: np.ndarray
     opening: float
     target_center: np.ndarray | None = None
+    image_grasp: Grasp2D | None = None
 
     @property
     def position(self) -> np.ndarray:

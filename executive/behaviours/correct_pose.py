@@ -35,6 +35,12 @@ _OUTPUTS = {
 }
 
 
+def executed_grasp(grasp: Grasp2D, pose: GraspPose | None) -> Grasp2D:
+    """The image grasp the robot executes: the lift's whole-box grasp when it replaced ``grasp``. A retry's
+    repeat check compares these, so that two candidates lifted to one whole-box grasp count as the same."""
+    return pose.image_grasp if pose is not None and pose.image_grasp is not None else grasp
+
+
 class _PoseStage(StageBehaviour):
     def initialise(self) -> None:
         index = self.get_input("candidate_index")
@@ -95,13 +101,14 @@ class CorrectPose(_PoseStage):
         result, pose, raw_pose = outcome
         # Different candidates often correct to the same centroid: after that grasp failed, the network's own
         # grasp gets its chance.
-        repeated = pose is not None and repeats(result.grasp, list(self.get_input("failed_grasps")))
+        executed = executed_grasp(result.grasp, pose)
+        repeated = pose is not None and repeats(executed, list(self.get_input("failed_grasps")))
         reason = CycleReason.REPEATS_FAILED_GRASP if repeated else result.reason
         self.report(correction=reason, raw_grasp=grasp_record(self._raw, raw_pose))
         if pose is None or repeated:
             return self.fail(reason or CycleReason.CORRECTION_DEGENERATE, f"grasp correction not applied: {reason}")
         self.report(corrected_grasp=grasp_record(result.grasp, pose))
-        self._write(result.grasp, pose)
+        self._write(executed, pose)
         return Status.SUCCESS
 
 
@@ -117,5 +124,5 @@ class UseRawGrasp(_PoseStage):
 
     def _finish(self, pose: GraspPose) -> Status:
         self.report(raw_grasp=grasp_record(self._raw, pose), corrected_grasp=None)
-        self._write(self._raw, pose)
+        self._write(executed_grasp(self._raw, pose), pose)
         return Status.SUCCESS

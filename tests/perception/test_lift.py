@@ -205,6 +205,8 @@ def test_a_grasp_centred_on_an_open_boxs_floor_becomes_the_whole_box_grasp_and_a
     np.testing.assert_allclose(pose.position[:2], T_box[:2, 3], atol=0.005)  # through its middle
     assert 0.015 < pose.position[2] < 0.03  # below the 4 cm rim, well above the 8 mm floor
     assert 0.064 < pose.opening < 0.064 + 2 * LiftParams().finger_clearance + 0.01
+    middle_u, middle_v, _ = project(frame, [*T_box[:2, 3], 0.04])
+    np.testing.assert_allclose(pose.image_grasp.center, (middle_u, middle_v), atol=4.0)  # the grasp it executes
 
     mug_u, mug_v, _ = project(frame, [*T_mug[:2, 3], 0.006])
     with pytest.raises(PerceptionError) as info:
@@ -242,3 +244,4 @@ def test_a_plate_is_grasped_across_its_narrow_side_through_its_middle_and_beside
     given = lift_grasp(Grasp2D((end_u, end_v), along, 40.0, 0.9), frame, mask)  # along the plate, away from the neighbour
     np.testing.assert_allclose(given.position[:2], T_plate[:2, 3] + 0.03 * T_plate[:2, 0], atol=0.006)
     assert abs(float(given.T_base_grasp[:2, 0] @ T_plate[:2, 0])) > math.cos(math.radians(5))  # the grasp as given
+    assert given.image_grasp == Grasp2D((end_u, end_v), along, 40.0, 0.9)
