@@ -283,22 +283,17 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     valid = np.isfinite(d) & (d > 0)
     if valid.sum() < params.min_finger_pixels:
         return None
-    heights = back_project(frame, us[valid], vs[valid], d[valid])[:, 2]
+    us, vs = us[valid], vs[valid]
+    heights = back_project(frame, us, vs, d[valid])[:, 2]
     rim = float(np.percentile(heights, params.rim_percentile))
-    if _height_above_support(frame, mask, params) >= params.plate_height:
-        centre_z = float(back_project(frame, *grasp.center, z_cam)[2])
-        du, dv = us[valid] - grasp.center[0], vs[valid] - grasp.center[1]
-        along = du * math.cos(grasp.angle) + dv * math.sin(grasp.angle)
-        across = -du * math.sin(grasp.angle) + dv * math.cos(grasp.angle)
-        on_axis = (np.abs(across) <= params.finger_width * _pixels_per_metre(frame, z_cam) / 2) \
-            & (np.abs(along) <= max_opening_px / 2)
-        for side in (on_axis & (along < 0), on_axis & (along > 0)):
-            if side.sum() < params.min_finger_pixels \
-                    or float(np.percentile(heights[side], params.rim_percentile)) - centre_z <= params.min_finger_depth:
-                return None
+    px_per_m = _pixels_per_metre(frame, z_cam)
+    # The open-box test first: it needs no support ring, which takes most of this function's time.
+    if not _walls_on_both_sides(frame, us, vs, heights, grasp, z_cam, px_per_m, max_opening_px, params) \
+            and float(np.percentile(heights, 95)) - _support_height(frame, mask, params) >= params.plate_height:
+        return None
     edges = [corners[1] - corners[0], corners[2] - corners[1]]
     narrow = min(edges, key=np.linalg.norm)
-    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * _pixels_per_metre(frame, z_cam)
+    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * px_per_m
     if width > max_opening_px:
         return None
     centre = corners.mean(axis=0)
@@ -307,12 +302,31 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     return Grasp2D((float(centre[0]), float(centre[1])), angle, width, grasp.quality), rim
 
 
+def _walls_on_both_sides(frame: RGBDFrame, us, vs, heights, grasp: Grasp2D, z_cam: float, px_per_m: float,
+                         opening_px: float, params: LiftParams) -> bool:
+    """Whether the mask pixels (us, vs) of base-frame ``heights`` along the grasp axis, a finger wide and within
+    ``opening_px`` / 2 of the centre, rise more than ``min_finger_depth`` above the centre on both sides of it
+    (the grasp is centred on an open box's floor)."""
+    centre_z = float(back_project(frame, *grasp.center, z_cam)[2])
+    along, across = _axis_coordinates(us, vs, grasp.center, grasp.angle)
+    on_axis = (np.abs(across) <= params.finger_width * px_per_m / 2) & (np.abs(along) <= opening_px / 2)
+    for side in (on_axis & (along < 0), on_axis & (along > 0)):
+        if side.sum() < params.min_finger_pixels \
+                or float(np.percentile(heights[side], params.rim_percentile)) - centre_z <= params.min_finger_depth:
+            return False
+    return True
+
+
+def _axis_coordinates(us, vs, center, angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels' offsets (px) from ``center`` along the grasp axis at ``angle`` and across it."""
+    du, dv = us - center[0], vs - center[1]
+    return du * math.cos(angle) + dv * math.sin(angle), -du * math.sin(angle) + dv * math.cos(angle)
+
+
 def _half_extent_px(mask: np.ndarray, center, angle: float, half_band_px: float) -> float:
     """How far (px) the mask reaches from ``center`` along the grasp axis, within a finger-wide band."""
     vs, us = np.nonzero(mask)
-    du, dv = us - center[0], vs - center[1]
-    along = du * math.cos(angle) + dv * math.sin(angle)
-    across = -du * math.sin(angle) + dv * math.cos(angle)
+    along, across = _axis_coordinates(us, vs, center, angle)
     band = np.abs(across) <= half_band_px
     return float(np.max(np.abs(along[band]))) + 0.5 if band.any() else 0.0
 
