@@ -7,8 +7,11 @@ half its proximal angle. When the closing fingers stop (on an object or fully
 closed) each finger's target is set to its current angle + 0.05 rad, so the
 fingers keep a steady squeeze instead of pushing the object around. A close
 command's force sets the torque the fingers hold with from then on; they close
-at no more than the nominal torque, since a harder closing pushes objects about. See
-shared/reference/sim-gripper.md for the measurements behind these numbers.
+at no more than the nominal torque, since a harder closing pushes objects about.
+While they hold, the world's contact solver runs [physics] hold_solver_iterations
+(it delivers no more than about 2 N of grip at the usual 50); the next command
+restores them. See shared/reference/sim-gripper.md for the measurements behind
+these numbers.
 """
 from __future__ import annotations
 
@@ -30,7 +33,7 @@ REACHED = 0.01  # rad from the target counts as arrived
 OPEN_TORQUE = 0.5  # N m; opening needs no force control
 TIP_TORQUE = 1.0  # N m; stiff enough that the tips follow their coupling
 EMPTY_MARGIN = 0.05  # rad short of fully closed: stopped earlier than that means something is between the fingers
-TORQUE_RANGE = (0.05, 0.2)  # N m, finger torque limits a force request maps into
+TORQUE_RANGE = (0.05, 0.5)  # N m, finger torque limits a force request maps into
 
 
 class SimGripper:
@@ -49,6 +52,7 @@ class SimGripper:
         self._speed = float(cfg["closing_speed"])
         self._torque_limit = float(cfg["finger_torque_limit"])
         self._default_force = float(cfg["default_force"])
+        self._hold_iterations = int(world.physics["hold_solver_iterations"])
         self._targets = np.zeros(len(fingers))
         self._torque = OPEN_TORQUE
         self._hold_torque = OPEN_TORQUE
@@ -78,6 +82,7 @@ class SimGripper:
         self._hold_torque = torque
 
     def _start(self, angle: float, torque: float, closing: bool) -> None:
+        self._world.set_solver_iterations()
         self._targets = np.full(len(self._fingers), angle)
         self._torque = torque
         self._closing = closing
@@ -121,6 +126,7 @@ class SimGripper:
                 if self._closing:
                     self._targets = angles + SQUEEZE
                     self._torque = self._hold_torque
+                    self._world.set_solver_iterations(self._hold_iterations)
         for joint, target in zip(self._fingers, self._targets):
             pybullet.setJointMotorControl2(self._body, joint, pybullet.POSITION_CONTROL, targetPosition=float(target),
                                            force=self._torque, maxVelocity=self._speed, physicsClientId=client)

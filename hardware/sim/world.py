@@ -81,6 +81,11 @@ class SimWorld:
             physicsClientId=self.client,
         )
 
+    def set_solver_iterations(self, iterations: int | None = None) -> None:
+        """The contact solver's iterations per step; None restores [physics] solver_iterations."""
+        n = int(self.physics["solver_iterations"]) if iterations is None else int(iterations)
+        pybullet.setPhysicsEngineParameter(numSolverIterations=n, physicsClientId=self.client)
+
     def add_controller(self, controller: Callable[[], None]) -> None:
         """Call ``controller()`` before every physics step."""
         self._controllers.append(controller)

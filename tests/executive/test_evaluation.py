@@ -76,13 +76,25 @@ def test_two_trial_eval_writes_outputs_and_is_identical_for_one_and_two_workers(
 
 def test_a_banana_held_off_centre_stays_in_the_grip_through_the_transfer():
     """A single-scene banana (seed 4004, raw grasp) that slid out of the 1.5 N grip during the transfer
-    to the drop zone; the pick now holds with 2.5 N once the fingers have stalled ([motion] grip_force)."""
+    to the drop zone; the pick now holds with [motion] grip_force (more) once the fingers have stalled."""
     from executive.evaluation import TrialSpec
 
     spec = TrialSpec(0, "single", "click", "banana", False, 4004, click_seed=4004 * 7)
     (result,) = run_trials([spec], workers=1, weights=WEIGHTS)
     assert result.lifted and result.held_s >= 2.0
     assert result.success, result.reason
+
+
+def test_a_mug_gripped_by_its_wall_is_lifted_and_carried():
+    """A 0.2 kg household mug (tuning seed 0, trial 3) whose 5 mm wall slid up out of the 2 N grip the
+    contact solver delivered at 50 iterations, in all three attempts; the hold's solver iterations
+    ([physics] hold_solver_iterations) let the 6.25 N grip through."""
+    from executive.evaluation import TrialSpec
+
+    spec = TrialSpec(3, "single", "click", "mug", True, 10003, click_seed=70021)
+    (result,) = run_trials([spec], workers=1, weights=WEIGHTS)
+    assert result.success, result.reason
+    assert result.attempts == 1
 
 
 def test_a_scene_that_cannot_be_built_is_a_failed_trial_not_the_end_of_the_evaluation(monkeypatch):
