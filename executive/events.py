@@ -35,7 +35,7 @@ from typing import Callable, TextIO
 
 import numpy as np
 
-from perception.types import Grasp2D, GraspPose
+from perception.types import Grasp2D, GraspPose, executed_grasp
 
 
 def _jsonable(value):
@@ -64,8 +64,7 @@ def grasp_record(grasp: Grasp2D | None, pose: GraspPose | None) -> dict | None:
     was lifted from when the lift replaced ``grasp`` (an open box's or a plate's whole-box grasp)."""
     if grasp is None:
         return None
-    if pose is not None and pose.image_grasp is not None:
-        grasp = pose.image_grasp
+    grasp = executed_grasp(grasp, pose)
     record = {
         "pixels": {
             "u": grasp.center[0],

@@ -195,17 +195,20 @@ def _thin_on_support(frame: RGBDFrame, mask: np.ndarray, floor: float, params: L
     it, and the fingers' floor is that surface: a plate on the table, which the fingers may only grip at
     ``min_clearance`` above it, not a neighbour. Taller objects (a cup whose grasp centre is its inner floor
     included) keep the refusal."""
-    return floor <= _support_height(frame, mask, params) + SUPPORT_NOISE \
-        and _height_above_support(frame, mask, params) < params.min_finger_depth + SUPPORT_NOISE
+    support = _support_height(frame, mask, params)
+    if floor > support + SUPPORT_NOISE:
+        return False
+    top = _top_height(frame, mask)
+    # Without depth on the object nothing says it stands taller than a plate.
+    return top is None or top - support < params.min_finger_depth + SUPPORT_NOISE
 
 
-def _height_above_support(frame: RGBDFrame, mask: np.ndarray, params: LiftParams) -> float:
-    """How high (m) the object's top (95th percentile) stands above the surface around it; 0 without depth."""
+def _top_height(frame: RGBDFrame, mask: np.ndarray) -> float | None:
+    """Base-frame z (m) of the object's top, the 95th percentile of its mask's heights; None without depth."""
     vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
     if len(vs) == 0:
-        return 0.0
-    heights = back_project(frame, us, vs, frame.depth[vs, us])[:, 2]
-    return float(np.percentile(heights, 95)) - _support_height(frame, mask, params)
+        return None
+    return float(np.percentile(back_project(frame, us, vs, frame.depth[vs, us])[:, 2], 95))
 
 
 def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, opening_px: float,
@@ -289,7 +292,7 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     px_per_m = _pixels_per_metre(frame, z_cam)
     # The open-box test first: it needs no support ring, which takes most of this function's time.
     if not _walls_on_both_sides(frame, us, vs, heights, grasp, z_cam, px_per_m, max_opening_px, params) \
-            and float(np.percentile(heights, 95)) - _support_height(frame, mask, params) >= params.plate_height:
+            and rim - _support_height(frame, mask, params) >= params.plate_height:
         return None
     edges = [corners[1] - corners[0], corners[2] - corners[1]]
     narrow = min(edges, key=np.linalg.norm)
@@ -364,19 +367,20 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     z_cam = centre_depth(frame, grasp.center, m, params)
     box = None if m is None else _box_grasp(frame, m, grasp, z_cam, max_opening * _pixels_per_metre(frame, z_cam), params)
     if box is not None:
+        box_grasp, rim = box
         try:
-            return _pose(box[0], frame, m, box[1], max_opening, params)
+            return _pose(box_grasp, frame, m, centre_depth(frame, box_grasp.center, m, params), rim, max_opening, params)
         except PerceptionError as exc:
             if exc.reason != PerceptionReason.FINGERS_BLOCKED:
                 raise
             # A neighbour stands where the whole-box grasp's fingers go: the grasp as given may pass beside it.
-    return _pose(grasp, frame, m, None, max_opening, params)
+    return _pose(grasp, frame, m, z_cam, None, max_opening, params)
 
 
-def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, top_z: float | None, max_opening: float,
-          params: LiftParams) -> GraspPose:
-    """``lift_grasp`` for one grasp; ``top_z`` (base z) replaces the depth at the centre as the object's top."""
-    z_cam = centre_depth(frame, grasp.center, m, params)
+def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, z_cam: float, top_z: float | None,
+          max_opening: float, params: LiftParams) -> GraspPose:
+    """``lift_grasp`` for one grasp whose centre is ``z_cam`` (m) from the camera; ``top_z`` (base z) replaces
+    the depth at the centre as the object's top."""
     u, v = grasp.center
     top = back_project(frame, u, v, z_cam)
     if top_z is not None:

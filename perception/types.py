@@ -79,3 +79,9 @@ class GraspPose:
     def yaw(self) -> float:
         """Angle of the closing axis about the base z axis, rad."""
         return float(np.arctan2(self.T_base_grasp[1, 0], self.T_base_grasp[0, 0]))
+
+
+def executed_grasp(grasp: Grasp2D, pose: GraspPose | None) -> Grasp2D:
+    """The image grasp the robot executes for ``grasp`` lifted to ``pose``: the lift's whole-box grasp when it
+    replaced ``grasp`` (``pose.image_grasp``), else ``grasp``."""
+    return pose.image_grasp if pose is not None and pose.image_grasp is not None else grasp

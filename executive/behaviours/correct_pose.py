@@ -18,7 +18,7 @@ from perception.correction import CorrectionParams, correct_grasp
 from perception.errors import PerceptionError
 from perception.lift import SUPPORT_NOISE, LiftParams, lift_grasp, pixels_for_distance
 from perception.selection import repeats
-from perception.types import Grasp2D, GraspPose, TargetMask
+from perception.types import Grasp2D, GraspPose, TargetMask, executed_grasp
 
 REFERENCE_WIDTH_PX = 640  # image width the correction's pixel margin is given for
 
@@ -33,12 +33,6 @@ _OUTPUTS = {
     "grasp": PortInformation(Grasp2D, description="the grasp to execute (corrected or raw)"),
     "grasp_pose": PortInformation(GraspPose, description="the grasp in the robot base frame"),
 }
-
-
-def executed_grasp(grasp: Grasp2D, pose: GraspPose | None) -> Grasp2D:
-    """The image grasp the robot executes: the lift's whole-box grasp when it replaced ``grasp``. A retry's
-    repeat check compares these, so that two candidates lifted to one whole-box grasp count as the same."""
-    return pose.image_grasp if pose is not None and pose.image_grasp is not None else grasp
 
 
 class _PoseStage(StageBehaviour):
@@ -99,8 +93,8 @@ class CorrectPose(_PoseStage):
 
     def _finish(self, outcome) -> Status:
         result, pose, raw_pose = outcome
-        # Different candidates often correct to the same centroid: after that grasp failed, the network's own
-        # grasp gets its chance.
+        # Different candidates often correct to the same centroid (or lift to one whole-box grasp): after that
+        # grasp failed, the network's own grasp gets its chance.
         executed = executed_grasp(result.grasp, pose)
         repeated = pose is not None and repeats(executed, list(self.get_input("failed_grasps")))
         reason = CycleReason.REPEATS_FAILED_GRASP if repeated else result.reason
