@@ -71,3 +71,27 @@ def test_a_pose_whose_table_carries_nothing_gives_way_to_a_fitted_plane():
     assert abs(scene.T_plane_camera[2, 3] - FIELD_CAMERA_HEIGHT) < 1e-3
     assert np.allclose(scene.height[22:38, 27:53], 0.05, atol=1e-3)
     _assert_foreground_is_the_block(scene)
+
+
+def test_a_dark_surface_whose_stereo_depth_is_mostly_missing_stays_in_the_foreground():
+    heights, rgb = empty_table()
+    heights[30:90, 40:120], rgb[30:90, 40:120] = 0.04, (10, 10, 90)  # a dark blue block
+    rng = np.random.default_rng(3)
+    dark = np.zeros(heights.shape, bool)
+    dark[30:90, 40:120] = rng.random((60, 80)) < 0.7  # a stereo sensor loses 70 % of the readings there
+    heights[dark] = np.nan
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    inside = scene.foreground[17:43, 22:58]  # working pixels of the block, 2 px from its edges
+    assert inside.mean() > 0.98
+    assert abs(np.nanmedian(scene.height[17:43, 22:58]) - 0.04) < 0.003
+
+
+def test_a_hole_across_an_objects_edge_stays_a_hole():
+    heights, rgb = empty_table()
+    heights[30:90, 40:120], rgb[30:90, 40:120] = 0.06, (200, 40, 40)
+    heights[30:90, 34:42] = np.nan  # the stereo shadow left of the block, and its first columns
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    band = scene.height[15:45, 16:22]
+    # a hole filled across the edge would read a height between the table's and the block's
+    assert not np.any((band > 0.01) & (band < 0.05))
+    assert scene.foreground[15:45, 22:58].all()
