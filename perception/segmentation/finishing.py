@@ -99,7 +99,7 @@ def trim_to_foreground(scene: Scene, frame: RGBDFrame, mask: np.ndarray, params:
     if params.scale == 1 or not np.any(mask):
         return mask
     x, y, w, h = cv2.boundingRect(mask.astype(np.uint8))
-    depth = denoised_depth(np.asarray(frame.depth[y : y + h, x : x + w], dtype=np.float32))
+    depth = denoised_depth(np.asarray(frame.depth[y : y + h, x : x + w], dtype=np.float32), params)
     ray_x, ray_y = unit_rays(frame.K, np.arange(x, x + w), np.arange(y, y + h))
     height = plane_coordinate(scene.T_plane_camera, 2, depth, ray_x, ray_y)
     table = height <= params.foreground_height  # NaN (no depth) compares False: kept

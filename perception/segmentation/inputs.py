@@ -49,6 +49,9 @@ class SegmentationParams:
 
     scale: int = 2  # camera pixels per working pixel along each axis
     foreground_height: float = 0.005  # above the plane: beyond the depth noise of the sensor
+    hole_fill_radius: int = 2  # px: a missing depth reading is filled from the valid ones this close...
+    hole_fill_readings: int = 3  # ...when at least this many are there
+    hole_fill_spread: float = 0.02  # m ...and they lie on one surface (an edge's hole stays a hole)
     edge_height: float = 0.006  # height step between neighbouring working pixels that cuts the graph
     edge_colour: float = 40.0  # RGB distance (sum over channels, 0-255 units) between neighbours that cuts the graph
     crease_radius: int = 4  # working px: half the width of the creases looked for

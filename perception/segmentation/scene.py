@@ -40,7 +40,7 @@ class Scene:
 
 def prepare(frame: RGBDFrame, params: SegmentationParams) -> Scene:
     s = params.scale
-    depth = denoised_depth(subsample(np.asarray(frame.depth, dtype=np.float32), s))
+    depth = denoised_depth(subsample(np.asarray(frame.depth, dtype=np.float32), s), params)
     valid = np.isfinite(depth)
     # The working pixel (j, i) is the camera pixel (s*j, s*i).
     ray_x, ray_y = unit_rays(frame.K, np.arange(depth.shape[1]) * s, np.arange(depth.shape[0]) * s)
@@ -137,21 +137,11 @@ def plane_coordinate(T_plane_camera: np.ndarray, axis: int, depth, ray_x, ray_y)
     return depth * per_unit_depth + np.float32(t[axis])
 
 
-# A stereo sensor loses most readings on a dark surface (too little texture for its IR pattern), leaving
-# a scatter of valid ones; a 3x3 median of such a surface is a hole, and the object vanishes from the
-# foreground. A missing reading is filled with the mean of the valid ones within HOLE_FILL_RADIUS pixels
-# when there are at least HOLE_FILL_MIN_READINGS of them and they lie on one surface (spread below
-# HOLE_FILL_SPREAD m): a hole across an object's edge, such as the stereo shadow beside it, stays a hole.
-HOLE_FILL_RADIUS = 2
-HOLE_FILL_MIN_READINGS = 3
-HOLE_FILL_SPREAD = 0.02
-
-
-def denoised_depth(depth: np.ndarray) -> np.ndarray:
-    """float32 depth with sparse holes on one surface filled and a 3x3 median (removes single-pixel
-    spikes but keeps depth steps sharp); pixels without a reading are NaN."""
+def denoised_depth(depth: np.ndarray, params: SegmentationParams) -> np.ndarray:
+    """float32 depth with sparse holes on one surface filled (``filled_sparse_holes``) and a 3x3 median
+    (removes single-pixel spikes but keeps depth steps sharp); pixels without a reading are NaN."""
     depth = np.where(np.isfinite(depth) & (depth > 0), depth, 0.0).astype(np.float32)
-    depth = cv2.medianBlur(filled_sparse_holes(depth), 3)
+    depth = cv2.medianBlur(filled_sparse_holes(depth, params), 3)
     depth[depth <= 0] = np.nan
     return depth
 
@@ -173,14 +163,19 @@ def subsample(image: np.ndarray, s: int) -> np.ndarray:
     return np.ascontiguousarray(image[::s, ::s])
 
 
-def filled_sparse_holes(depth: np.ndarray) -> np.ndarray:
+def filled_sparse_holes(depth: np.ndarray, params: SegmentationParams) -> np.ndarray:
     """``depth`` (float32, 0 = no reading) with each missing reading set to the mean of the valid ones
-    around it, where enough lie on one surface (see HOLE_FILL_RADIUS)."""
+    within ``hole_fill_radius`` px, where at least ``hole_fill_readings`` lie on one surface (spread below
+    ``hole_fill_spread``).
+
+    A stereo sensor loses most readings on a dark surface (too little texture for its IR pattern), leaving
+    a scatter of valid ones; a 3x3 median of such a surface is a hole, and the object would vanish from the
+    foreground. A hole across an object's edge, such as the stereo shadow beside it, stays a hole."""
     rows, cols = np.nonzero(depth <= 0)
     if rows.size == 0:
         return depth
     # Only the holes' neighbourhoods are read: a few per cent of the image, cheaper than filtering all of it.
-    offsets = np.arange(-HOLE_FILL_RADIUS, HOLE_FILL_RADIUS + 1)
+    offsets = np.arange(-params.hole_fill_radius, params.hole_fill_radius + 1)
     height, width = depth.shape
     around_rows = np.clip(rows[:, None, None] + offsets[None, :, None], 0, height - 1)
     around_cols = np.clip(cols[:, None, None] + offsets[None, None, :], 0, width - 1)
@@ -189,7 +184,7 @@ def filled_sparse_holes(depth: np.ndarray) -> np.ndarray:
     count = valid.sum(axis=1)
     farthest = around.max(axis=1)
     nearest = np.where(valid, around, np.float32(np.inf)).min(axis=1)
-    fill = (count >= HOLE_FILL_MIN_READINGS) & (farthest - nearest < HOLE_FILL_SPREAD)
+    fill = (count >= params.hole_fill_readings) & (farthest - nearest < params.hole_fill_spread)
     out = depth.copy()
     out[rows[fill], cols[fill]] = around[fill].sum(axis=1) / count[fill]
     return out
