@@ -17,10 +17,14 @@ whose weights cannot be had here):
    (shading changes brightness, not chromaticity), their boundary is partly depth-continuous,
    and it is neither well above behind a depth step (an object standing on this one), nor a
    steep wall reached by climbing (the side of such an object), nor a large surface well below
-   (the object underneath). Pieces of the object split apart by something standing on it, or
-   by a gap of a pixel or two, are joined when they lie at the object's height; for a box
-   prompt, same-coloured parts at that height inside the box join as well. Objects of one
-   colour that touch over a narrow neck are split at the neck.
+   (the object underneath). A print on the object (a stripe, a spot, a label) joins when much of
+   its outline borders the object without a depth step, and so do the rest of the object's
+   "sheet" (its depth-continuous surface, colour ignored) where it continues the object smoothly:
+   a texture's pieces too small or too broken to be prints. A click on a print, level with the
+   larger part around it, means the object it is printed on. Pieces of the object split apart
+   by something standing on it, or by a gap of a pixel or two, are joined when they lie at the
+   object's height; for a box prompt, same-coloured parts at that height inside the box join
+   as well. Objects of one colour that touch over a narrow neck are split at the neck.
 5. Point prompt: the object of the clicked part, less any object-sized piece that the gap rule
    joined across table (a look-alike lying beside it, as in a cluttered scene). A click inside a
    cup, a bowl or an open box finds its floor, which the rim encloses: when the object around it

@@ -2,12 +2,15 @@
 
 Parts are merged into an object when they look like one surface of it (``merge_parts``, ``joins``);
 pieces of the object that something standing on it, or a gap of a pixel or two, cuts off are joined
-when they lie at its height and have its colour (``pieces_behind_occluders``); for a box prompt,
+when they lie at its height and have its colour (``pieces_behind_occluders``); its prints (``printed_parts``)
+and the fine pieces of its texture (``sheet_parts``) join by where they lie, and a prompt that falls on a
+print means the object it is printed on (``printed_on``); for a box prompt,
 parts of that colour and height inside the box join as well. ``object_of`` then hands the grown
 region to the rules that cut it into objects (``separation``) and give each its side walls (``walls``).
 
 The rules work on part statistics, not pixels: ``Growth`` keeps the running colour sum, pixel count and
-reference height of the parts merged so far, against which every candidate part is judged.
+reference height of the parts merged so far, against which every candidate part is judged (a texture's
+fine pieces join without changing the object's colour).
 """
 from __future__ import annotations
 
@@ -54,10 +57,16 @@ def grow(
     parts = scene.parts
     growth = Growth(parts, label)
     merge_parts(parts, growth, [label], p)
+    surface = printed_on(parts, growth, p)
+    if surface is not None:  # the prompt fell on a stripe or a spot: it means the object it is printed on
+        growth.add(surface)
+        merge_parts(parts, growth, [surface], p)
     while found := printed_parts(parts, growth, p):
         for b in found:
             growth.add(b)
         merge_parts(parts, growth, found, p)
+    for b in sheet_parts(parts, growth, p):
+        growth.add_piece(b)
     if box_parts is not None:
         mates = np.flatnonzero(box_parts & like_parts(parts, growth, p.merge_drop, p.merge_rise, p))
         for b in mates:
@@ -100,6 +109,9 @@ class Growth:
         self.rgb_sum += self.parts.rgb_sum[b]
         self.area += int(self.parts.area[b])
 
+    def add_piece(self, b: int) -> None:
+        """Part ``b`` joins by where it lies (a texture's piece): the object's colour stays what it was."""
+        self.member[b] = 1
 
 
 def merge_parts(parts: Parts, growth: Growth, frontier: list[int], params: SegmentationParams) -> None:
@@ -139,16 +151,55 @@ def printed_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> l
     this one shares a small part of its outline, or stands on it behind a step.
     """
     p = params
-    shared: dict[int, list[float]] = {}
-    for a in np.flatnonzero(growth.member):
-        for b, (count, _, continuity) in parts.neighbours(int(a)).items():
-            if not growth.member[b]:
-                border = shared.setdefault(b, [0.0, 0.0])
-                border[0] += count
-                border[1] += count * continuity
-    return [b for b, (count, continuous) in shared.items()
-            if count >= p.print_share * parts.outline[b] and continuous >= p.print_continuity * count
-            and parts.steep[b] <= p.wall_fraction]  # a wall seen from above is the side walls' rule's
+    member = growth.member.astype(bool)
+    count, smooth, _ = parts.borders(member, ~member)
+    printed = ((count > 0) & (count >= p.print_share * parts.outline) & (smooth >= p.print_continuity * count)
+               & (parts.steep <= p.wall_fraction))  # a wall seen from above is the side walls' rule's
+    return [int(b) for b in np.flatnonzero(printed)]
+
+
+def printed_on(parts: Parts, growth: Growth, params: SegmentationParams) -> int | None:
+    """The larger part that the object so far is printed on, if it is a print: at least ``print_share`` of
+    its outline borders that part, without a step along ``print_continuity`` of it and level with it on
+    average (within ``print_relief``: a print has no thickness, a thin object lying on another has)."""
+    p = params
+    member = growth.member.astype(bool)
+    inside, _, _ = parts.borders(member, member)
+    outline = int(parts.outline[member].sum() - inside.sum())
+    count, smooth, rise = parts.borders(member, ~member)
+    under = ((count >= p.print_share * outline) & (smooth >= p.print_continuity * count) & (count > 0)
+             & (np.abs(rise) <= p.print_relief) & (parts.area > growth.area) & (parts.steep <= p.wall_fraction))
+    return int(np.argmax(np.where(under, count, -1))) if under.any() else None
+
+
+def sheet_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> list[int]:
+    """The rest of the object's sheet (its depth-continuous surface, colour ignored) where it continues the
+    object without a step: the pieces of a texture too fine, or too broken, for ``printed_parts``.
+
+    A piece of the sheet smaller than ``sheet_piece_area`` joins when its border with the object has no depth
+    step along ``print_continuity`` of its length and it lies within the heights ``merge_parts`` allows
+    (neither lying on the object nor under it); then its own neighbours are judged, and so on. Larger parts
+    are surfaces of their own: another object touching this one at its height, with no step between them,
+    is told apart by its colour alone, so only the print rule's long shared outline joins those.
+    """
+    p = params
+    member = growth.member.astype(bool)
+    in_sheet = np.zeros(int(parts.sheet.max()) + 1, bool)
+    in_sheet[parts.sheet[member]] = True
+    in_sheet[0] = False  # the background's
+    candidate = in_sheet[parts.sheet] & ~member
+    candidate &= parts.area < p.sheet_piece_area
+    candidate &= parts.mean_h <= growth.ref + p.merge_rise
+    candidate &= parts.mean_h >= growth.ref - p.merge_drop
+    joined = np.zeros(parts.count, bool)
+    while True:
+        count, smooth, _ = parts.borders(member, candidate)
+        found = candidate & (count > 0) & (smooth >= p.print_continuity * count)
+        if not found.any():
+            return [int(b) for b in np.flatnonzero(joined)]
+        member |= found
+        joined |= found
+        candidate &= ~found
 
 
 def joins(parts: Parts, growth: Growth, b: int, params: SegmentationParams) -> bool:

@@ -72,6 +72,8 @@ class SegmentationParams:
     wall_fraction: float = 0.5  # share of steep pixels that makes a large part a wall
     print_share: float = 0.4  # of a part's outline along the object: a print on it (stripe, spot, label), joined
     print_continuity: float = 0.8  # boundary fraction without a step between the object and such a print
+    print_relief: float = 0.003  # m a print's border rises or falls on average at most (it has no thickness)
+    sheet_piece_area: int = 40  # working px: a smaller piece of the object's sheet (a texture's) joins along a smooth border
     occluder_height: float = 0.008  # m above the object: something standing on it; height tolerance of its pieces
     occluder_reach: int = 30  # working px around the object searched for its pieces beyond occluders
     occluder_rounds: int = 2  # searches for pieces beyond occluders (each may reveal more occluders)

@@ -2,9 +2,10 @@
 
 A pixel graph over the foreground links 4-neighbours that are depth-continuous and colour-similar,
 with creases (the height dips between two rounded objects that touch) cut out; its components are
-the parts. ``Parts`` keeps, per part, what the merging rules ask of it (pixel count, colour, mean
-height, share of steep pixels) and the boundaries between parts, so that growing an object costs
-per part, not per pixel.
+the parts. The same graph linked by depth alone gives the "sheets" the parts lie on (an object's
+stripes and spots share its sheet; a step or a crease cuts one). ``Parts`` keeps, per part, what the
+merging rules ask of it (pixel count, colour, mean height, share of steep pixels, sheet) and the
+boundaries between parts, so that growing an object costs per part, not per pixel.
 """
 from __future__ import annotations
 
@@ -34,31 +35,38 @@ def build_graph(
     crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * p.crease_radius + 1,) * 2)
     crease = cv2.morphologyEx(filled, cv2.MORPH_BLACKHAT, crease_kernel) > p.crease_depth
     nodes = fg & ~crease
-    # Links between 4-neighbours: both nodes, depth-continuous, colour-similar.
-    lx = _links(hc[:, 1:], hc[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & nodes[:, 1:] & nodes[:, :-1]
-    ly = _links(hc[1:], hc[:-1], rgb[1:], rgb[:-1], p) & nodes[1:] & nodes[:-1]
+    # Links between 4-neighbours: both nodes, depth-continuous (the sheets' links), colour-similar (the parts').
+    sheet_x = (np.abs(hc[:, 1:] - hc[:, :-1]) <= p.edge_height) & nodes[:, 1:] & nodes[:, :-1]
+    sheet_y = (np.abs(hc[1:] - hc[:-1]) <= p.edge_height) & nodes[1:] & nodes[:-1]
+    lx = sheet_x & _similar(rgb[:, 1:], rgb[:, :-1], p)
+    ly = sheet_y & _similar(rgb[1:], rgb[:-1], p)
     graph = np.zeros((2 * nodes.shape[0] - 1, 2 * nodes.shape[1] - 1), np.uint8)
     graph[0::2, 0::2] = nodes
     graph[0::2, 1::2] = lx
     graph[1::2, 0::2] = ly
     count, crop_labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
     crop_labels = crop_labels[0::2, 0::2]
+    graph[0::2, 1::2] = sheet_x
+    graph[1::2, 0::2] = sheet_y
+    _, sheets = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
+    sheet_of = np.zeros(count, np.int32)
+    sheet_of[crop_labels.ravel()] = sheets[0::2, 0::2].ravel()
     labels = np.zeros((rows, cols), np.int32)
     labels[crop] = crop_labels
     link_x = np.zeros((rows, cols - 1), bool)
     link_x[r0:r1, c0 : c1 - 1] = lx
     link_y = np.zeros((rows - 1, cols), bool)
     link_y[r0 : r1 - 1, c0:c1] = ly
-    parts = Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step, steep_pixels(hc, p.wall_slope))
+    parts = Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step, steep_pixels(hc, p.wall_slope), sheet_of)
     return link_x, link_y, parts
 
 
 _CHANNEL_SUM = np.ones((1, 3), np.float32)
 
 
-def _links(h_a, h_b, rgb_a, rgb_b, p: SegmentationParams) -> np.ndarray:
+def _similar(rgb_a, rgb_b, p: SegmentationParams) -> np.ndarray:
     colour = cv2.transform(cv2.absdiff(rgb_a, rgb_b), _CHANNEL_SUM)  # L1 over the channels, saturating at 255
-    return (np.abs(h_a - h_b) <= p.edge_height) & (colour <= p.edge_colour)
+    return colour <= p.edge_colour
 
 
 def steep_pixels(h: np.ndarray, slope: float) -> np.ndarray:
@@ -77,10 +85,11 @@ class Parts:
     pixel count, colour sum, mean height, and the boundaries between them."""
 
     def __init__(self, labels: np.ndarray, crop_labels: np.ndarray, origin: tuple[int, int], count: int,
-                 h: np.ndarray, rgb: np.ndarray, step: float, steep: np.ndarray):
+                 h: np.ndarray, rgb: np.ndarray, step: float, steep: np.ndarray, sheet: np.ndarray):
         """``labels`` over the working image; ``crop_labels``, ``h``, ``rgb`` over the window holding all
-        parts, whose top-left working pixel is ``origin`` (row, column)."""
-        self.labels, self.count = labels, count
+        parts, whose top-left working pixel is ``origin`` (row, column); ``sheet``, per part, the
+        depth-continuous component it lies in (colour ignored; 0 for the background)."""
+        self.labels, self.count, self.sheet = labels, count, sheet
         self._crop_labels = crop_labels
         self._r0, self._c0 = origin
         labels = crop_labels
@@ -137,6 +146,22 @@ class Parts:
         h, w = self._crop_labels.shape
         j, i, bw, bh = cv2.boundingRect(painted[self._r0 : self._r0 + h, self._c0 : self._c0 + w])
         return j + self._c0, i + self._r0, bw, bh
+
+    def borders(self, sources: np.ndarray, eligible: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per part, its boundary pixels with the ``sources`` parts, how many of them have no depth step, and
+        the part's mean rise over the sources along them (m), for the ``eligible`` parts only (zero
+        elsewhere); both flags are arrays over the parts."""
+        lo, hi = self._pair_lo, self._pair_hi
+        n, continuous = self._pair_count, self._pair_count * self._pair_continuity
+        rise = self._pair_count * self._pair_rise  # of the high label over the low one
+        to_hi, to_lo = sources[lo] & eligible[hi], sources[hi] & eligible[lo]
+
+        def total(values: np.ndarray, sign: float = 1.0) -> np.ndarray:
+            return (np.bincount(hi[to_hi], values[to_hi], minlength=self.count)
+                    + sign * np.bincount(lo[to_lo], values[to_lo], minlength=self.count))
+
+        count = total(n)
+        return count, total(continuous), total(rise, -1.0) / np.maximum(count, 1)
 
     def neighbours(self, a: int) -> dict[int, tuple[int, float, float]]:
         """Parts bordering part ``a``: {label: (boundary pixels, mean rise of that part over a,

@@ -1,6 +1,8 @@
 """Region growth: which parts join the prompted part's object, on height fields with exact heights."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from perception.segmentation.growth import grow, object_of
@@ -77,3 +79,35 @@ def test_the_stripes_and_spots_of_a_printed_object_join_it_a_neighbour_of_its_he
     members = _members(scene, (30, 12))
     assert stripes <= members and spot in members
     assert neighbour not in members
+
+
+def test_a_fine_checkerboard_joins_as_one_object_a_neighbour_of_its_height_does_not():
+    heights, rgb = empty_table()
+    heights[20:92, 20:92] = 0.03
+    for i in range(20, 92, 6):  # squares of 3 working px: each borders the others over a quarter of its outline
+        for j in range(20, 92, 6):
+            rgb[i : i + 6, j : j + 6] = RED if ((i + j) // 6) % 2 == 0 else BLUE
+    heights[20:92, 92:116], rgb[20:92, 92:116] = 0.03, (40, 180, 60)  # a green box of the same height, touching
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    squares = {int(labels[i, j]) for i in range(11, 46, 3) for j in range(11, 46, 3)}
+    neighbour = int(labels[30, 52])
+    assert len(squares) >= 100 and neighbour not in squares
+    members = _members(scene, (25, 25))
+    assert squares <= members and neighbour not in members
+    # Without the sheet's pieces the print rule alone leaves most of the board out.
+    growth = grow(scene, int(labels[25, 25]), (25, 25), replace(PARAMS, sheet_piece_area=0))
+    assert len(squares & set(np.flatnonzero(growth.member).tolist())) < len(squares) / 2
+
+
+def test_a_click_on_a_spot_means_the_object_it_is_printed_on_a_thin_object_lying_there_stays_itself():
+    heights, rgb = empty_table()
+    heights[20:100, 20:100], rgb[20:100, 20:100] = 0.03, RED
+    rgb[50:58, 50:58] = BLUE  # a spot, level with the surface
+    heights[70:86, 70:86], rgb[70:86, 70:86] = 0.038, BLUE  # a card 8 mm thick lying on the object
+    scene = prepare(height_field_frame(heights, rgb), PARAMS)
+    labels = scene.parts.labels
+    body, spot, card = int(labels[15, 15]), int(labels[27, 27]), int(labels[39, 39])
+    assert len({body, spot, card}) == 3 and min(body, spot, card) > 0
+    assert body in _members(scene, (27, 27))
+    assert body not in _members(scene, (39, 39))
