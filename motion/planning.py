@@ -31,7 +31,7 @@ from motion.errors import PlanningError, PlanningReason
 from motion.kinematics import ArmKinematics
 from motion.trajectory import MotionLimits, PathLimits, joint_space_trajectory, path_trajectory
 
-PHASES = ("pick", "lift", "place")
+PHASES = ("pick", "lift", "carry", "place")  # the executive checks the hold after the lift and after the carry
 
 # Points that must clear the table. The first group by the clearance margin,
 # the joint origins (inside the wrist and elbow bodies) by the margin plus the link radius.
@@ -382,7 +382,7 @@ class PickAndPlacePlanner:
             PlanStep("approach", "pick", trajectory=approach),
             PlanStep("close", "pick", gripper=GripperCommand("close", force=cfg.grip_force)),
             PlanStep("lift", "lift", trajectory=lift),
-            PlanStep("transfer", "place", trajectory=transfer),
+            PlanStep("transfer", "carry", trajectory=transfer),
             PlanStep("release", "place", gripper=GripperCommand("open")),
             PlanStep("retreat", "place", trajectory=retreat),
             PlanStep("home", "place", trajectory=home),

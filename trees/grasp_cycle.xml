@@ -11,6 +11,8 @@
     Plan (IK)     -> the next grasp candidate when the pose is unreachable or a finger would land on a neighbour
     GraspVerify   -> (holds the lifted object 2 s, the paper's criterion, then asks the gripper)
                      open, retreat, then the attempt fails and is retried
+    StillHeld     -> (asks the gripper again over the drop zone, before the release: an object
+                     that fell while carried is not reported placed) the same
   Failures that a retry cannot fix (a click on the table, a category that is
   not in view) end the cycle at once. Every leaf writes its failure's reason
   code to {reason} (its reason port), where the recovery nodes read it.
@@ -79,6 +81,17 @@
           </Sequence>
         </ForceFailure>
       </Fallback>
+      <Execute name="Carry" plan="{plan}" phase="carry" reason="{reason}"/>
+      <Fallback name="StillHeldOrRelease">
+        <GraspVerify name="StillHeld" settle_s="0.0" raw_grasp="{raw_grasp}" grasp="{grasp}"
+                     failed_before="{failed_grasps}" failed_after="{failed_grasps}" reason="{reason}"/>
+        <ForceFailure name="ReleaseDroppedThenRetry">
+          <Sequence name="ReleaseDropped">
+            <OpenGripper name="OpenEmpty" reason="{reason}"/>
+            <Retreat name="RetreatEmpty" distance="0.10" reason="{reason}"/>
+          </Sequence>
+        </ForceFailure>
+      </Fallback>
       <Execute name="Place" plan="{plan}" phase="place" reason="{reason}"/>
     </Sequence>
   </BehaviorTree>
@@ -108,7 +121,7 @@
     </Action>
     <Action ID="Execute">
       <input_port name="plan" type="PickPlacePlan"></input_port>
-      <input_port name="phase" type="str" default="pick">pick | lift | place</input_port>
+      <input_port name="phase" type="str" default="pick">pick | lift | carry | place</input_port>
       <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="GoHome">

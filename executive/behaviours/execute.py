@@ -1,4 +1,4 @@
-"""Execute: run the steps of one phase of the plan (pick, lift or place) on the arm and gripper, polling."""
+"""Execute: run the steps of one phase of the plan (pick, lift, carry or place) on the arm and gripper, polling."""
 from __future__ import annotations
 
 from py_trees.common import Status
@@ -20,7 +20,7 @@ class Execute(StageBehaviour):
     STAGE = "execute"
     INPUT_PORTS = {
         "plan": PortInformation(PickPlacePlan),
-        "phase": PortInformation(str, description="pick | lift | place", default_value="pick"),
+        "phase": PortInformation(str, description="pick | lift | carry | place", default_value="pick"),
     }
     OUTPUT_PORTS: dict = {}
 

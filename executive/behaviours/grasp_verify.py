@@ -1,4 +1,5 @@
-"""GraspVerify: after the lift, check from the gripper's own state that the object is still held."""
+"""GraspVerify: after the lift, and again after the carry before the release, check from the gripper's own
+state that the object is still held."""
 from __future__ import annotations
 
 from py_trees.common import Status

@@ -20,7 +20,8 @@ from perception.detector import Detector
 from perception.segmentation import BoxPrompt
 from perception.types import Grasp2D, GraspMaps, GraspPose, TargetMask
 
-STAGE_ORDER = ["OpenGripper", "ClearView", "Perceive", "SelectTarget", "CorrectPose", "Plan", "Pick", "Lift", "GraspVerify", "Place"]
+STAGE_ORDER = ["OpenGripper", "ClearView", "Perceive", "SelectTarget", "CorrectPose", "Plan", "Pick", "Lift", "GraspVerify",
+               "Carry", "StillHeld", "Place"]
 
 
 def finished_stages(h, instruction_id):
@@ -177,7 +178,7 @@ def test_slipped_grasp_opens_retreats_and_retries(make_harness):
     verify = stages.index("GraspVerify")
     assert stages[verify:verify + 6] == ["GraspVerify", "Drop", "Retreat", "OpenGripper", "ClearView", "Perceive"]
     assert h.of("stage", stage="GraspVerify", status="failure")[0]["reason"] == "grasp_slipped"
-    assert stages[-2:] == ["GraspVerify", "Place"]
+    assert stages[-4:] == ["GraspVerify", "Carry", "StillHeld", "Place"]
 
 
 def test_a_retry_tries_the_grasp_that_slipped_last(make_harness):
@@ -222,6 +223,43 @@ def test_retries_exhausted_reports_failure_with_reason(make_harness):
     assert result["attempts"] == 3
     assert finished_stages(h, 1).count("GraspVerify") == 3
     assert "Place" not in finished_stages(h, 1)
+
+
+class LoosenedInTransit:
+    """The real arm, but the gripper opens as the second trajectory of a hold starts (the lift is the first, the
+    carry the second): the object falls from the moving hand, as a badly held one may, and only the gripper's
+    own state tells the executive so."""
+
+    def __init__(self, arm, gripper):
+        self.arm, self.gripper = arm, gripper
+        self.held_moves, self.loosened = 0, False
+
+    def execute(self, trajectory):
+        self.arm.execute(trajectory)
+        self.held_moves = self.held_moves + 1 if self.gripper.status().holds_object else 0
+        if self.held_moves == 2 and not self.loosened:
+            self.loosened = True
+            self.gripper.open()
+
+    def __getattr__(self, name):
+        return getattr(self.arm, name)
+
+
+def test_an_object_that_falls_while_carried_is_not_reported_placed_it_is_grasped_again(make_harness):
+    h = make_harness(wrap=lambda stack: setattr(stack.robot, "arm", LoosenedInTransit(stack.robot.arm, stack.robot.gripper)))
+    target = h.sim.objects[0]
+    h.send(h.click_on())
+    result = h.until_result(1, max_ticks=8000)
+
+    stages = finished_stages(h, 1)
+    assert h.stack.robot.arm.loosened
+    assert h.of("stage", stage="StillHeld", status="failure")[0]["reason"] == "grasp_slipped"
+    held = stages.index("StillHeld")
+    assert stages[held - 2 : held + 4] == ["GraspVerify", "Carry", "StillHeld", "OpenEmpty", "RetreatEmpty", "OpenGripper"]
+    assert stages.count("Place") == 1 and stages[-1] == "Place"
+    assert result["success"] and result["attempts"] == 2, result
+    drop_zone = np.asarray(load_description().config["workcell"]["drop_zone"][:2])
+    assert np.linalg.norm(h.sim.object_pose(target)[:2, 3] - drop_zone) < 0.1
 
 
 class DroppingGripper(SlippingGripper):

@@ -37,7 +37,7 @@ def write(tmp_path: Path, text: str) -> Path:
 def test_shipped_trees_load(name):
     tree = load_tree(TREES / name)
     names = [node.name.rsplit(".", 1)[-1] for node in tree.root.iterate()]
-    assert {"AwaitInstruction", "Perceive", "SelectTarget", "Plan", "Pick", "GraspVerify", "Place"} <= set(names)
+    assert {"AwaitInstruction", "Perceive", "SelectTarget", "Plan", "Pick", "GraspVerify", "Carry", "StillHeld", "Place"} <= set(names)
     assert ("CorrectPose" in names) == (name == "grasp_cycle.xml")
 
 

@@ -10,7 +10,7 @@ from motion.planning import CHECK_FRAMES, PHASES, PickAndPlacePlanner
 
 STEP_ORDER = [
     ("open", "pick"), ("pre_grasp", "pick"), ("approach", "pick"), ("close", "pick"),
-    ("lift", "lift"), ("transfer", "place"), ("release", "place"), ("retreat", "place"), ("home", "place"),
+    ("lift", "lift"), ("transfer", "carry"), ("release", "place"), ("retreat", "place"), ("home", "place"),
 ]
 
 
@@ -30,7 +30,7 @@ def trajectories(plan):
     return [(s.name, s.trajectory) for s in plan.steps if s.trajectory is not None]
 
 
-def test_plan_has_the_pick_lift_place_steps_in_order(planner):
+def test_plan_has_the_pick_lift_carry_place_steps_in_order(planner):
     plan = planner.plan(planner.home, top_down_grasp([0.05, -0.45, 0.02], 0.3), opening=0.08)
     assert [(s.name, s.phase) for s in plan.steps] == STEP_ORDER
     assert {s.phase for s in plan.steps} == set(PHASES)
