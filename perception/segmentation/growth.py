@@ -142,6 +142,12 @@ def merge_parts(parts: Parts, growth: Growth, frontier: list[int], params: Segme
             frontier.append(b)
 
 
+def smooth_border(count: np.ndarray, smooth: np.ndarray, params: SegmentationParams) -> np.ndarray:
+    """Per part, whether it has a border (``count`` boundary pixels, as ``Parts.borders`` gives them) with no
+    depth step along ``print_continuity`` of it (``smooth`` of those pixels)."""
+    return (count > 0) & (smooth >= params.print_continuity * count)
+
+
 def printed_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> list[int]:
     """Neighbouring parts of another colour that run mostly along the object, on its surface: its stripes,
     spots and labels.
@@ -153,7 +159,7 @@ def printed_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> l
     p = params
     member = growth.member.astype(bool)
     count, smooth, _ = parts.borders(member, ~member)
-    printed = ((count > 0) & (count >= p.print_share * parts.outline) & (smooth >= p.print_continuity * count)
+    printed = (smooth_border(count, smooth, p) & (count >= p.print_share * parts.outline)
                & (parts.steep <= p.wall_fraction))  # a wall seen from above is the side walls' rule's
     return [int(b) for b in np.flatnonzero(printed)]
 
@@ -167,8 +173,8 @@ def printed_on(parts: Parts, growth: Growth, params: SegmentationParams) -> int 
     inside, _, _ = parts.borders(member, member)
     outline = int(parts.outline[member].sum() - inside.sum())
     count, smooth, rise = parts.borders(member, ~member)
-    under = ((count >= p.print_share * outline) & (smooth >= p.print_continuity * count) & (count > 0)
-             & (np.abs(rise) <= p.print_relief) & (parts.area > growth.area) & (parts.steep <= p.wall_fraction))
+    under = (smooth_border(count, smooth, p) & (count >= p.print_share * outline) & (np.abs(rise) <= p.print_relief)
+             & (parts.area > growth.area) & (parts.steep <= p.wall_fraction))
     return int(np.argmax(np.where(under, count, -1))) if under.any() else None
 
 
@@ -184,17 +190,14 @@ def sheet_parts(parts: Parts, growth: Growth, params: SegmentationParams) -> lis
     """
     p = params
     member = growth.member.astype(bool)
-    in_sheet = np.zeros(int(parts.sheet.max()) + 1, bool)
-    in_sheet[parts.sheet[member]] = True
-    in_sheet[0] = False  # the background's
-    candidate = in_sheet[parts.sheet] & ~member
+    candidate = np.isin(parts.sheet, parts.sheet[member]) & ~member
     candidate &= parts.area < p.sheet_piece_area
     candidate &= parts.mean_h <= growth.ref + p.merge_rise
     candidate &= parts.mean_h >= growth.ref - p.merge_drop
     joined = np.zeros(parts.count, bool)
     while True:
         count, smooth, _ = parts.borders(member, candidate)
-        found = candidate & (count > 0) & (smooth >= p.print_continuity * count)
+        found = candidate & smooth_border(count, smooth, p)
         if not found.any():
             return [int(b) for b in np.flatnonzero(joined)]
         member |= found

@@ -35,38 +35,46 @@ def build_graph(
     crease_kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * p.crease_radius + 1,) * 2)
     crease = cv2.morphologyEx(filled, cv2.MORPH_BLACKHAT, crease_kernel) > p.crease_depth
     nodes = fg & ~crease
-    # Links between 4-neighbours: both nodes, depth-continuous (the sheets' links), colour-similar (the parts').
-    sheet_x = (np.abs(hc[:, 1:] - hc[:, :-1]) <= p.edge_height) & nodes[:, 1:] & nodes[:, :-1]
-    sheet_y = (np.abs(hc[1:] - hc[:-1]) <= p.edge_height) & nodes[1:] & nodes[:-1]
-    lx = sheet_x & _similar(rgb[:, 1:], rgb[:, :-1], p)
-    ly = sheet_y & _similar(rgb[1:], rgb[:-1], p)
+    # Links between 4-neighbours: both nodes, depth-continuous, colour-similar.
+    lx = _links(hc[:, 1:], hc[:, :-1], rgb[:, 1:], rgb[:, :-1], p) & nodes[:, 1:] & nodes[:, :-1]
+    ly = _links(hc[1:], hc[:-1], rgb[1:], rgb[:-1], p) & nodes[1:] & nodes[:-1]
     graph = np.zeros((2 * nodes.shape[0] - 1, 2 * nodes.shape[1] - 1), np.uint8)
     graph[0::2, 0::2] = nodes
     graph[0::2, 1::2] = lx
     graph[1::2, 0::2] = ly
     count, crop_labels = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
     crop_labels = crop_labels[0::2, 0::2]
-    graph[0::2, 1::2] = sheet_x
-    graph[1::2, 0::2] = sheet_y
-    _, sheets = cv2.connectedComponents(graph, connectivity=4, ltype=cv2.CV_32S)
-    sheet_of = np.zeros(count, np.int32)
-    sheet_of[crop_labels.ravel()] = sheets[0::2, 0::2].ravel()
     labels = np.zeros((rows, cols), np.int32)
     labels[crop] = crop_labels
     link_x = np.zeros((rows, cols - 1), bool)
     link_x[r0:r1, c0 : c1 - 1] = lx
     link_y = np.zeros((rows - 1, cols), bool)
     link_y[r0 : r1 - 1, c0:c1] = ly
-    parts = Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step, steep_pixels(hc, p.wall_slope), sheet_of)
+    parts = Parts(labels, crop_labels, (r0, c0), count, hc, rgb, p.merge_step, p.edge_height,
+                  steep_pixels(hc, p.wall_slope))
     return link_x, link_y, parts
 
 
 _CHANNEL_SUM = np.ones((1, 3), np.float32)
 
 
-def _similar(rgb_a, rgb_b, p: SegmentationParams) -> np.ndarray:
+def _links(h_a, h_b, rgb_a, rgb_b, p: SegmentationParams) -> np.ndarray:
     colour = cv2.transform(cv2.absdiff(rgb_a, rgb_b), _CHANNEL_SUM)  # L1 over the channels, saturating at 255
-    return colour <= p.edge_colour
+    return (np.abs(h_a - h_b) <= p.edge_height) & (colour <= p.edge_colour)
+
+
+def _components(count: int, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Per node of a graph of ``count`` nodes with edges ``lo``-``hi``, the smallest node of its component."""
+    label = np.arange(count)
+    while True:
+        low = np.minimum(label[lo], label[hi])
+        new = label.copy()
+        np.minimum.at(new, lo, low)
+        np.minimum.at(new, hi, low)
+        new = new[new]  # each node takes its label's label: long chains collapse in a few rounds
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 def steep_pixels(h: np.ndarray, slope: float) -> np.ndarray:
@@ -85,11 +93,12 @@ class Parts:
     pixel count, colour sum, mean height, and the boundaries between them."""
 
     def __init__(self, labels: np.ndarray, crop_labels: np.ndarray, origin: tuple[int, int], count: int,
-                 h: np.ndarray, rgb: np.ndarray, step: float, steep: np.ndarray, sheet: np.ndarray):
+                 h: np.ndarray, rgb: np.ndarray, step: float, sheet_step: float, steep: np.ndarray):
         """``labels`` over the working image; ``crop_labels``, ``h``, ``rgb`` over the window holding all
-        parts, whose top-left working pixel is ``origin`` (row, column); ``sheet``, per part, the
-        depth-continuous component it lies in (colour ignored; 0 for the background)."""
-        self.labels, self.count, self.sheet = labels, count, sheet
+        parts, whose top-left working pixel is ``origin`` (row, column). A boundary pixel pair is continuous
+        within ``step`` (m); the parts whose boundaries hold a pair within ``sheet_step`` (the graph's own
+        depth link) lie on one sheet."""
+        self.labels, self.count = labels, count
         self._crop_labels = crop_labels
         self._r0, self._c0 = origin
         labels = crop_labels
@@ -129,6 +138,10 @@ class Parts:
         self._pair_count = n
         self._pair_rise = np.bincount(inverse, rise, minlength=len(keys)) / np.maximum(n, 1)
         self._pair_continuity = np.bincount(inverse, np.abs(rise) <= step, minlength=len(keys)) / np.maximum(n, 1)
+        linked = np.bincount(inverse, np.abs(rise) <= sheet_step, minlength=len(keys)) > 0
+        # Per part, the sheet it lies on (its smallest part label; 0 for the background): within a part every
+        # link is depth-continuous, so the sheets are the components of the parts joined by such a pair.
+        self.sheet = _components(count, self._pair_lo[linked], self._pair_hi[linked])
         order_lo, order_hi = np.argsort(self._pair_lo, kind="stable"), np.argsort(self._pair_hi, kind="stable")
         self._by_lo, self._lo_sorted = order_lo, self._pair_lo[order_lo]
         self._by_hi, self._hi_sorted = order_hi, self._pair_hi[order_hi]
