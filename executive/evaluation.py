@@ -268,14 +268,17 @@ def _unjudged(spec, reason, instruction, detection_correct=None) -> TrialResult:
 
 
 def _detection_correct(stack, sim, candidates) -> bool:
-    """The detector's best box of the category overlaps (IoU >= 0.5) the ground-truth box of such an object."""
+    """Category mode's target (``perception.category.find_target``) has a box that overlaps (IoU >= 0.5) the
+    ground-truth box of such an object."""
+    from perception.category import find_target, mask_box
     from perception.errors import PerceptionError
 
     frame = sim.robot.camera.capture()
     try:
-        box = stack.detector.find(frame, candidates[0].category).box
+        target = find_target(frame, candidates[0].category, stack.detector, stack.segment, stack.segment_objects, stack.shapes)
     except PerceptionError:
         return False
+    box = mask_box(target.mask.mask)
     for obj in candidates:
         pixels = sim.visible_pixels(obj)
         if len(pixels) and _box_iou(box, (*pixels.min(axis=0), *(pixels.max(axis=0) + 1))) >= 0.5:

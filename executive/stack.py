@@ -7,6 +7,8 @@ work that must not block a tick (network inference, segmentation, planning).
 """
 from __future__ import annotations
 
+import sys
+
 from concurrent.futures import Future, ThreadPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,8 +28,9 @@ class Stack:
     """The robot and the libraries the behaviours call, plus the executive's own services.
 
     Perception and planning members are duck-typed (grasp_net.predict(frame),
-    segment(frame, prompt), detector.find(frame, category), planner.plan/move_to/retreat)
-    so tests can wrap the real ones to inject faults.
+    segment(frame, prompt), segment_objects(frame), detector.find(frame, category), shapes.probabilities(frame,
+    masks), planner.plan/move_to/retreat) so tests can wrap the real ones to inject faults. Without ``shapes``
+    category mode takes the detector's box alone.
     """
 
     robot: Robot
@@ -45,6 +48,8 @@ class Stack:
     categories: tuple[str, ...] = ()
     image_size: tuple[int, int] = (640, 480)  # (width, height) of the camera image
     detector_error: str | None = None  # why there is no detector (category instructions are then rejected)
+    segment_objects: Callable | None = None  # every object in view (category mode's shape search)
+    shapes: Any = None  # the shape classifier (perception.shape); None: the detector's box alone
     sim: Any = None  # the SimWorkcell when the backend is the simulation (ground truth for tests only)
 
     def __post_init__(self) -> None:
@@ -104,6 +109,19 @@ def load_detector(weights: Path | None):
         return None, str(exc)
 
 
+def load_shapes():
+    """The shipped shape classifier, or None when its weights cannot be loaded (with a warning: category
+    mode then takes the detector's box alone, as before the classifier)."""
+    from perception.errors import PerceptionError
+    from perception.shape import ShapeClassifier
+
+    try:
+        return ShapeClassifier.load()
+    except PerceptionError as exc:
+        print(f"executive: warning: {exc}; category mode takes the detector's box alone", file=sys.stderr)
+        return None
+
+
 def _libraries(weights: Path | None, detector_weights: Path | None, grasp_net=None, detector=None) -> dict:
     """The perception and motion members of a stack, the same for every robot backend."""
     if grasp_net is None:
@@ -116,11 +134,13 @@ def _libraries(weights: Path | None, detector_weights: Path | None, grasp_net=No
     from motion.planning import PickAndPlacePlanner
     from perception.correction import CorrectionParams
     from perception.detector import CATEGORIES
-    from perception.segmentation import segment
+    from perception.segmentation import segment, segment_objects
     return dict(
         grasp_net=grasp_net,
         segment=segment,
+        segment_objects=segment_objects,
         detector=detector,
+        shapes=load_shapes() if detector else None,
         planner=PickAndPlacePlanner(),
         correction_params=CorrectionParams(),
         home=np.asarray(load_description().home, dtype=float),

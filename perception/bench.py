@@ -4,8 +4,9 @@
 (``hardware.sim.SimWorkcell`` on its embedded default scene, a new target
 object each frame): pre-processing, the grasp network, post-processing, target
 selection (``mode="click"``: the segmenter with a point prompt at a pixel
-inside the object; ``mode="category"``: the detector, then the segmenter with
-its best box of the object's category), mask-guided grasp selection,
+inside the object; ``mode="category"``: category mode's target, ``perception.category.find_target``:
+the detector, the segmenter with its best box of the object's category and the shape
+classifier's check, and the shape search where the check fails), mask-guided grasp selection,
 geometric correction and the lift to 3D. ``mode=None`` skips target selection
 and uses the ground-truth mask. Without hardware.sim the frames are synthetic
 (a box on a textured table seen by the workcell camera of ``jaco2.toml``, see
@@ -24,7 +25,7 @@ import numpy as np
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionReason
 
-STEPS = ("preprocess", "network", "postprocess", "detection", "segmentation", "selection", "correction", "lift")
+STEPS = ("preprocess", "network", "postprocess", "detection", "segmentation", "shapes", "selection", "correction", "lift")
 MODES = ("click", "category")
 
 
@@ -111,6 +112,23 @@ def _sim_frames(frames: int, seed: int):
     return out
 
 
+def _timed(fn, step: str, spent: dict):
+    def call(*args):
+        start = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            spent[step] += time.perf_counter() - start
+    return call
+
+
+class _Timed:
+    """``obj`` whose method ``method`` adds its time to ``spent[step]``."""
+
+    def __init__(self, obj, method: str, step: str, spent: dict):
+        setattr(self, method, _timed(getattr(obj, method), step, spent))
+
+
 def _figures(samples: list[float]) -> dict[str, float]:
     a = np.asarray(samples) * 1000.0
     return {"median_ms": round(float(np.median(a)), 2), "p90_ms": round(float(np.percentile(a, 90)), 2)}
@@ -122,7 +140,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     """Median and p90 ms per step over ``frames`` frames, plus totals and what was measured.
 
     source: "auto" (simulation if available, else synthetic), "sim" or "synthetic".
-    mode: "click" (point-prompt segmentation), "category" (detector + box-prompt segmentation) or None
+    mode: "click" (point-prompt segmentation), "category" (category mode's target: detector, box prompt, shapes) or None
     (ground-truth mask, no target selection).
     """
     import torch
@@ -133,7 +151,8 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     from perception.lift import lift_grasp, pixels_for_distance
     from perception.postprocess import maps_to_camera, postprocess_net_output
     from perception.preprocess import preprocess
-    from perception.segmentation import BoxPrompt, PointPrompt, segment
+    from perception.category import find_target
+    from perception.segmentation import PointPrompt, segment, segment_objects
     from perception.selection import select_grasps
 
     if mode not in (None, *MODES):
@@ -148,11 +167,12 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
             raise
         net = GraspNetwork.untrained(16, seed=seed, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = f"random init, latency only: {exc}"
-    detector = None
+    detector = shapes = None
     if mode == "category":
         from perception.detector import Detector
+        from perception.shape import ShapeClassifier
 
-        detector = Detector.load(detector_weights)
+        detector, shapes = Detector.load(detector_weights), ShapeClassifier.load()
 
     scenes = None if source == "synthetic" else _sim_frames(frames, seed)
     if scenes is None:
@@ -180,10 +200,13 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         stamps["postprocess"] = time.perf_counter()
         mask = gt_mask
         if mode == "category":
-            found = detector.find(frame, category)
-            stamps["detection"] = time.perf_counter()
-            mask = segment(frame, BoxPrompt(*found.box, votes=found.votes)).mask
-            stamps["segmentation"] = time.perf_counter()
+            spent = {"detection": 0.0, "segmentation": 0.0, "shapes": 0.0}
+            mask = find_target(frame, category, _Timed(detector, "find", "detection", spent), _timed(segment, "segmentation", spent),
+                               _timed(segment_objects, "segmentation", spent),
+                               _Timed(shapes, "probabilities", "shapes", spent)).mask.mask
+            # find_target's steps interleave: each gets the time spent in it, in STEPS order.
+            for step in ("detection", "segmentation", "shapes"):
+                stamps[step] = stamps[list(stamps)[-1]] + spent[step]
         elif mode == "click":
             mask = segment(frame, PointPrompt(*click)).mask
             stamps["segmentation"] = time.perf_counter()

@@ -1,4 +1,5 @@
-"""SelectTarget: the target's mask (click -> point prompt; category -> detector box and votes -> box prompt) and its grasp candidates."""
+"""SelectTarget: the target's mask (click -> point prompt; category -> the detector's box where the object's shape
+agrees, else the object of the category's shape: ``perception.category``) and its grasp candidates."""
 from __future__ import annotations
 
 import numpy as np
@@ -15,7 +16,8 @@ from perception.appearance import colour_match, colour_signature, same_colour
 from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import pixels_for_distance
 from perception.preprocess import CropTransform
-from perception.segmentation import BoxPrompt, PointPrompt
+from perception.category import find_target
+from perception.segmentation import PointPrompt
 from perception.selection import select_grasps, tried_last
 from perception.types import GraspMaps, TargetMask, TargetSighting
 
@@ -89,9 +91,10 @@ class SelectTarget(StageBehaviour):
             mask = self._clicked_target(instruction, frame, last_seen, last_colour)
             detection = None
         else:
-            found = self.stack.detector.find(frame, instruction.category)
-            mask = self.stack.segment(frame, BoxPrompt(*found.box, votes=found.votes))
-            detection = {"box": found.box, "category": found.category, "confidence": found.confidence}
+            target = find_target(frame, instruction.category, self.stack.detector, self.stack.segment,
+                                 self.stack.segment_objects, self.stack.shapes)
+            mask, found = target.mask, target.detection
+            detection = {"box": found.box, "category": found.category, "confidence": found.confidence, "found_by": target.found_by}
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
         # Only a retried click needs to recognise its object; a category is detected again.
         follow = instruction.op == "click" and mask.mask.any()

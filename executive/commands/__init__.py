@@ -15,5 +15,6 @@ COMMAND_MODULES = (
     "evaluate_grasps",
     "train_grasp_net",
     "train_detector",
+    "train_shapes",
     "prune_detector",
 )

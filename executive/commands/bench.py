@@ -32,6 +32,7 @@ PERCEPTION_ROWS = (
     ("postprocess", "grasp network: maps and peaks"),
     ("detection", "detection (category mode)"),
     ("segmentation", "segmentation"),
+    ("shapes", "shape check and search (category mode)"),
     ("selection", "mask-guided grasp selection"),
     ("correction", "geometric correction"),
     ("lift", "lift to a base-frame pose"),

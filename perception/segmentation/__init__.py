@@ -40,6 +40,9 @@ whose weights cannot be had here):
    (the working resolution blurs the outline by a pixel or two), and the score rates how much
    of the mask boundary lies on real edges and how compact the mask is.
 
+``segment_objects(frame)`` (``Segmenter.objects``) prompts every object in view in turn, for category
+mode's shape search.
+
 The work is done at a reduced resolution (``SegmentationParams.scale``) to stay within a
 few milliseconds on a small CPU.
 
@@ -50,6 +53,6 @@ Where each step lives: ``inputs`` (the prompts, the parameters and the checks on
 which runs them in this order; ``region`` is the working-resolution mask they pass on.
 """
 from perception.segmentation.inputs import BoxPrompt, PointPrompt, SegmentationParams
-from perception.segmentation.segmenter import Segmenter, segment
+from perception.segmentation.segmenter import Segmenter, segment, segment_objects
 
-__all__ = ["BoxPrompt", "PointPrompt", "SegmentationParams", "Segmenter", "segment"]
+__all__ = ["BoxPrompt", "PointPrompt", "SegmentationParams", "Segmenter", "segment", "segment_objects"]

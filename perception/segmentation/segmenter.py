@@ -5,6 +5,7 @@ parameters, so that each can be tested on its own and one ``Segmenter`` can serv
 """
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
@@ -18,6 +19,10 @@ from perception.segmentation.inputs import (
 from perception.segmentation.point import point_region
 from perception.segmentation.scene import prepare
 from perception.types import TargetMask
+
+# Working pixels from the foreground's edge that a seed of Segmenter.objects needs: thinner slivers are
+# the outline's left-overs, not objects.
+MIN_OBJECT_RADIUS = 2
 
 
 class Segmenter:
@@ -43,6 +48,40 @@ class Segmenter:
             region = with_container(scene, point_region(scene, prompt, p), p)
         else:
             region = box_region(scene, prompt, p)
+        return self._finished(scene, frame, region, prompt)
+
+    def objects(self, frame: RGBDFrame) -> list[TargetMask]:
+        """Every object in view, one mask each, largest first: the frame is prepared once and clicked,
+        in turn, at the most interior foreground pixel that no mask holds yet (the way MobileSAMv2 prompts
+        "segment everything"). Category mode reads the objects' shapes from these masks.
+
+        Raises PerceptionError ``bad_frame`` or ``no_plane``; a table with nothing on it gives [].
+        """
+        p = self.params
+        check_frame(frame)
+        scene = prepare(frame, p)
+        left = (scene.parts.labels > 0).astype(np.uint8)
+        masks = []
+        while True:
+            inside = cv2.distanceTransform(left, cv2.DIST_L2, 3)
+            i, j = np.unravel_index(int(np.argmax(inside)), inside.shape)
+            if inside[i, j] < MIN_OBJECT_RADIUS:
+                break
+            prompt = PointPrompt(j * p.scale, i * p.scale)
+            region = with_container(scene, point_region(scene, prompt, p), p)
+            left[region.rows, region.cols][region.mask] = 0
+            # A region that misses its own seed (the container rule gives the floor back) must not be found again.
+            cv2.circle(left, (int(j), int(i)), MIN_OBJECT_RADIUS, 0, -1)
+            try:
+                masks.append(self._finished(scene, frame, region, prompt))
+            except PerceptionError as exc:
+                if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT:
+                    raise
+        return sorted(masks, key=lambda m: -int(m.mask.sum()))
+
+    def _finished(self, scene, frame: RGBDFrame, region, prompt: PointPrompt | BoxPrompt) -> TargetMask:
+        p = self.params
+        height, width = frame.depth.shape[:2]
         region = fill_holes(scene, region, p)
         score = mask_score(scene, region)
         if isinstance(prompt, BoxPrompt):
@@ -61,9 +100,18 @@ class Segmenter:
 _default_segmenter: Segmenter | None = None
 
 
-def segment(frame: RGBDFrame, prompt: PointPrompt | BoxPrompt) -> TargetMask:
-    """The mask of the object the prompt designates, with default parameters (see Segmenter.segment)."""
+def _default() -> Segmenter:
     global _default_segmenter
     if _default_segmenter is None:
         _default_segmenter = Segmenter()
-    return _default_segmenter.segment(frame, prompt)
+    return _default_segmenter
+
+
+def segment(frame: RGBDFrame, prompt: PointPrompt | BoxPrompt) -> TargetMask:
+    """The mask of the object the prompt designates, with default parameters (see Segmenter.segment)."""
+    return _default().segment(frame, prompt)
+
+
+def segment_objects(frame: RGBDFrame) -> list[TargetMask]:
+    """Every object in view, with default parameters (see Segmenter.objects)."""
+    return _default().objects(frame)

@@ -16,7 +16,8 @@ def test_bench_json_has_every_module():
     click, category = figures["perception"]["click"], figures["perception"]["category"]
     for step in ("preprocess", "network", "postprocess", "segmentation", "selection", "correction", "lift", "total"):
         assert _is_latency(click[step]) and _is_latency(category[step]), step
-    assert "detection" not in click and _is_latency(category["detection"])
+    for step in ("detection", "shapes"):
+        assert step not in click and _is_latency(category[step]), step
     assert click["frames"] == 5 and category["frames"] + sum(category["failed_frames"].values()) == 5
     assert _is_latency(figures["plan"]["plan"]) and figures["plan"]["ik"]["n"] == 1000
     assert 0.0 <= figures["plan"]["ik_success_rate"] <= 1.0

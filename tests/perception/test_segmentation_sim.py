@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from perception.errors import PerceptionError
-from perception.segmentation import BoxPrompt, PointPrompt, segment
+from perception.segmentation import BoxPrompt, PointPrompt, Segmenter, segment
 
 sim = pytest.importorskip("hardware.sim")
 
@@ -95,3 +95,22 @@ def test_table_click_on_rendered_scene(scene):
     with pytest.raises(PerceptionError) as err:
         segment(frame, PointPrompt(float(u), float(v)))
     assert err.value.reason == "no_object_at_point"
+
+
+def test_segment_everything_gives_each_object_once(scene):
+    # Category mode's shape search classifies these masks: each object must be one of them, whole, and no
+    # pixel may go to two of them.
+    frame, ids, object_ids = scene
+    masks = [m.mask for m in Segmenter().objects(frame)]
+    for k in visible_objects(ids, object_ids):
+        truth = ids == k
+        assert max(iou(m, truth) for m in masks) >= 0.8, f"object {k}"
+    overlap = np.sum([m.astype(int) for m in masks], axis=0)
+    assert np.count_nonzero(overlap > 1) <= 0.01 * np.count_nonzero(overlap)
+    assert len(masks) <= len(object_ids) + 2  # at most a sliver or two beside the objects
+
+
+def test_segment_everything_on_a_bare_table_finds_nothing():
+    with sim.SimWorkcell(scene=sim.SceneSpec(name="empty", seed=0, objects=()), seed=0, depth_noise=True) as cell:
+        frame = cell.robot.camera.capture()
+    assert Segmenter().objects(frame) == []
