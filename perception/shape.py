@@ -16,6 +16,7 @@ detector's box and about every object the segmenter finds (``perception.category
 """
 from __future__ import annotations
 
+import copy
 import json
 import pickle
 from pathlib import Path
@@ -24,6 +25,7 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from hardware.types import RGBDFrame
 from perception.detector import CATEGORIES
@@ -111,11 +113,24 @@ def save_weights(model: ShapeNet, path: Path, metadata: dict) -> None:
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2) + "\n")
 
 
+def fold_batchnorm(model: ShapeNet) -> ShapeNet:
+    """A copy of ``model`` in eval mode with every BatchNorm folded into the conv before it (same outputs, less work)."""
+    folded = copy.deepcopy(model).eval()
+    layers, kept = list(folded.features), []
+    for layer in layers:
+        if isinstance(layer, nn.BatchNorm2d) and kept and isinstance(kept[-1], nn.Conv2d):
+            kept[-1] = fuse_conv_bn_eval(kept[-1], layer)
+        else:
+            kept.append(layer)
+    folded.features = nn.Sequential(*kept)
+    return folded
+
+
 class ShapeClassifier:
     """``probabilities(frame, masks)`` -> (N, len(CLASSES)): how likely each mask is each category, or ``OTHER``."""
 
     def __init__(self, model: ShapeNet, metadata: dict | None = None):
-        self.model = model.eval()
+        self.model = fold_batchnorm(model)
         self.metadata = metadata or {}
 
     @classmethod

@@ -11,7 +11,7 @@ import torch
 from test_shape_crop import bar_frame
 
 from perception.errors import PerceptionError
-from perception.shape import CLASSES, OTHER, ShapeClassifier, shape_crop
+from perception.shape import CLASSES, OTHER, ShapeClassifier, ShapeNet, shape_crop
 from perception.training.shape_training import ShapeTrainConfig, label_masks, scene_of, train, train_and_save
 
 
@@ -75,6 +75,13 @@ def test_training_learns_shapes_and_its_weights_load(tmp_path):
     p = classifier.probabilities(frame, [bar])
     assert p.shape == (1, len(CLASSES)) and np.isclose(p.sum(), 1.0, atol=1e-5)
     assert CLASSES[int(p.argmax())] == "banana"
+    # The classifier runs the network with its BatchNorms folded into the convs: the same outputs.
+    unfolded = ShapeNet()
+    unfolded.load_state_dict(torch.load(tmp_path / "shapes.pt", weights_only=True)["state_dict"])
+    x = torch.from_numpy(np.stack([shape_crop(frame, bar)] * 2))
+    with torch.no_grad():
+        assert torch.allclose(unfolded.eval()(x), classifier.model(x), atol=1e-4)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in classifier.model.modules())
     commands = json.loads((tmp_path / "shapes.json").read_text())["commands"]
     assert commands == [f"executive train-shapes --generate 80 --seed 3 --shard 0/1 --data {folder}", "test"]
 
