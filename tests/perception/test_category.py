@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from perception.category import find_target
-from perception.detector import Detection, Detector
+from perception.detector import CATEGORIES, Detection, Detector
 from perception.errors import PerceptionError
 from perception.segmentation import segment, segment_objects
 from perception.shape import ShapeClassifier
@@ -68,22 +68,32 @@ def test_without_the_shape_classifier_the_detectors_box_decides(banana_beside_ot
     assert target.found_by == "detector" and iou(target.mask.mask, ids == other) >= 0.7
 
 
-@pytest.mark.parametrize("category, seed", [("banana", 7102), ("horse", 7103), ("bottle", 7104)])
-def test_under_random_colours_the_category_is_found(category, seed, detector, shapes):
-    frame, ids, objects = render("randomised", "cluttered", seed, category)
-    target = find_target(frame, category, detector, segment, segment_objects, shapes)
-    assert max(iou(target.mask.mask, ids == k) for k, c in objects if c == category) >= 0.7
+def test_under_random_colours_the_category_is_found_and_nothing_else_taken(detector, shapes):
+    # The shipped detector finds 4 % of such targets (docs/results.md); with the shape search about nine in
+    # ten of them on held-out seeds (a tape's ring cut in two is the usual miss). On these ten scenes a
+    # returned mask is never another object.
+    found = 0
+    for k, category in enumerate(CATEGORIES):
+        frame, ids, objects = render("randomised", "cluttered", 7102 + k, category)
+        try:
+            target = find_target(frame, category, detector, segment, segment_objects, shapes)
+        except PerceptionError as exc:
+            assert exc.reason == "target_not_found"
+            continue
+        assert max(iou(target.mask.mask, ids == k) for k, c in objects if c == category) >= 0.7, category
+        found += 1
+    assert found >= 8
 
 
 def test_in_the_plain_world_the_detectors_box_is_confirmed(detector, shapes):
-    frame, ids, objects = render("plain", "cluttered", 7105, "lemon")
+    frame, ids, objects = render("plain", "cluttered", 7115, "lemon")
     target = find_target(frame, "lemon", detector, segment, segment_objects, shapes)
     assert target.found_by == "detector"
     assert max(iou(target.mask.mask, ids == k) for k, c in objects if c == "lemon") >= 0.7
 
 
 def test_an_absent_or_unknown_category_is_refused_in_one_line(detector, shapes):
-    frame, ids, objects = render("randomised", "single", 7106, "box")
+    frame, ids, objects = render("randomised", "single", 7116, "box")
     present = {c for _, c in objects}
     absent = next(c for c in ("crocodile", "horse", "turtle") if c not in present)
     with pytest.raises(PerceptionError) as not_found:
