@@ -113,10 +113,10 @@ def _sim_frames(frames: int, seed: int):
 
 
 def _timed(fn, step: str, spent: dict):
-    def call(*args):
+    def call(*args, **kwargs):
         start = time.perf_counter()
         try:
-            return fn(*args)
+            return fn(*args, **kwargs)
         finally:
             spent[step] += time.perf_counter() - start
     return call

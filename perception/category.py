@@ -71,7 +71,9 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
     else:
         if shapes is None:
             return CategoryTarget(mask, found, "detector")
-        p = float(shapes.probabilities(frame, [mask.mask])[0, CLASSES.index(name)])
+        # One view, not the flips' mean: every category frame pays for this check, and on the tuning seeds
+        # the flips changed none of its verdicts at this threshold.
+        p = float(shapes.probabilities(frame, [mask.mask], flips=False)[0, CLASSES.index(name)])
         if p >= CONFIRM_PROBABILITY:
             return CategoryTarget(mask, found, "detector")
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"

@@ -161,11 +161,14 @@ class ShapeClassifier:
         return cls(model, metadata)
 
     @torch.no_grad()
-    def probabilities(self, frame: RGBDFrame, masks: list[np.ndarray]) -> np.ndarray:
-        """The mean over the crop and its three flips: the long axis has no sign, and averaging the four views
-        found 3 more of 228 targets under random colours and made 7 fewer false boxes on the tuning seeds."""
+    def probabilities(self, frame: RGBDFrame, masks: list[np.ndarray], flips: bool = True) -> np.ndarray:
+        """With ``flips``, the mean over the crop and its three flips: the long axis has no sign, and averaging
+        the four views found 3 more of 228 targets under random colours and made 7 fewer false boxes on the
+        tuning seeds. Without, the crop alone, in a third of the time."""
         if not masks:
             return np.zeros((0, len(CLASSES)), np.float32)
         crops = torch.from_numpy(np.stack([shape_crop(frame, m) for m in masks]))
+        if not flips:
+            return torch.softmax(self.model(crops), dim=1).numpy()
         views = torch.cat([crops, crops.flip(2), crops.flip(3), crops.flip(2, 3)])
         return torch.softmax(self.model(views), dim=1).reshape(4, len(masks), -1).mean(dim=0).numpy()
