@@ -140,7 +140,7 @@ class ShapeClassifier:
         meta_path = path.with_suffix(".json")
         if not path.is_file() or not meta_path.is_file():
             raise PerceptionError(PerceptionReason.MISSING_WEIGHTS, f"shape classifier weights {path} (and its .json) not found; "
-                                                                    "train them with `executive train-shapes` or pass an existing file")
+                                                                    "restore the shipped file (git checkout perception/weights) or train one with `executive train-shapes`")
         try:
             metadata = json.loads(meta_path.read_text())
             state = torch.load(path, map_location="cpu", weights_only=True)
