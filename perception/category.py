@@ -16,7 +16,7 @@ from typing import Callable
 import numpy as np
 
 from hardware.types import RGBDFrame
-from perception.detector import CATEGORIES, Detection
+from perception.detector import Detection, check_category
 from perception.errors import PerceptionError, PerceptionReason
 from perception.segmentation import BoxPrompt
 from perception.shape import CLASSES, ShapeClassifier
@@ -37,14 +37,6 @@ class CategoryTarget:
     mask: TargetMask
     detection: Detection
     found_by: str
-
-
-def check_category(category: str) -> str:
-    """The category's name as the detector spells it; ``unknown_category`` for a word it does not know."""
-    name = category.strip().lower()
-    if name not in CATEGORIES:
-        raise PerceptionError(PerceptionReason.UNKNOWN_CATEGORY, f"unknown category {category!r}; known categories: {', '.join(CATEGORIES)}")
-    return name
 
 
 def mask_box(mask: np.ndarray) -> tuple[float, float, float, float]:

@@ -543,11 +543,17 @@ def _rgb_of(frame: RGBDFrame) -> np.ndarray:
     return rgb
 
 
-def find_category(detections: list[Detection], category: str) -> Detection:
-    """The highest-confidence detection of ``category`` (the paper's box prompt for category mode)."""
+def check_category(category: str) -> str:
+    """The category's name as the detector spells it; ``unknown_category`` for a word it does not know."""
     name = category.strip().lower()
     if name not in CATEGORIES:
         raise PerceptionError(PerceptionReason.UNKNOWN_CATEGORY, f"unknown category {category!r}; known categories: {', '.join(CATEGORIES)}")
+    return name
+
+
+def find_category(detections: list[Detection], category: str) -> Detection:
+    """The highest-confidence detection of ``category`` (the paper's box prompt for category mode)."""
+    name = check_category(category)
     matches = [d for d in detections if d.category == name]
     if not matches:
         seen = sorted({d.category for d in detections})

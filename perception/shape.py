@@ -72,10 +72,10 @@ def shape_crop(frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
     z = float(np.nanmedian(np.where(window & (depth > 0), depth, np.nan))) if np.any(window & (depth > 0)) else 1.0
     px_per_cell = frame.K[0][0] / max(z, 0.05) * CELL_M
     # The long axis from the mask's second moments; its sign is arbitrary, so training flips the crops.
-    x, y = us - u0 - (us.mean() - u0), vs - v0 - (vs.mean() - v0)
+    x, y = us - us.mean(), vs - vs.mean()
     angle = 0.5 * np.arctan2(2.0 * np.mean(x * y), np.mean(x * x) - np.mean(y * y))
     c, s = np.cos(angle) * px_per_cell, np.sin(angle) * px_per_cell
-    cu, cv = us.mean() - u0, vs.mean() - v0
+    cu, cv = us.mean() - u0, vs.mean() - v0  # the centroid in window pixels
     half = CROP_CELLS / 2.0
     # Grid cell (a, b) (column, row) samples window pixel centre + R(angle) (a - half, b - half) * px_per_cell.
     to_window = np.array([[c, -s, cu - half * (c - s)], [s, c, cv - half * (s + c)]], dtype=np.float64)

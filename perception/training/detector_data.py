@@ -71,9 +71,10 @@ def boxes_from_segmentation(segmentation: np.ndarray, objects, min_pixels: int) 
     return boxes, labels
 
 
-def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None,
-                  world: str = "plain", depth_noise: bool = False):
-    """(frame, boxes, labels, seed used): a seed without a stable arrangement moves on to a derived one."""
+def render_seeded(workcell_class, scene: str, seed: int, category: str | None = None, world: str = "plain",
+                  depth_noise: bool = False):
+    """(frame, segmentation, objects, seed used) of scene ``scene`` built from ``seed``: a seed without a stable
+    arrangement moves on to a derived one (``RESEED_STRIDE`` apart, ``RESEED_ATTEMPTS`` in all)."""
     from hardware.errors import SceneError
     from hardware.sim.randomised import world_scene
 
@@ -82,12 +83,18 @@ def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, catego
         try:
             spec, variation = world_scene(world, scene, scene_seed, category=category)
             with workcell_class(scene=spec, seed=scene_seed, depth_noise=depth_noise, variation=variation) as cell:
-                frame = cell.robot.camera.capture()
-                boxes, labels = boxes_from_segmentation(cell.segmentation(), cell.objects, min_pixels)
-            return frame, boxes, labels, scene_seed
+                return cell.robot.camera.capture(), cell.segmentation(), cell.objects, scene_seed
         except SceneError:
             continue
     raise SceneError(f"scene '{scene}': no stable arrangement for seed {seed} or {RESEED_ATTEMPTS - 1} derived seeds")
+
+
+def _render_scene(workcell_class, scene: str, seed: int, min_pixels: int, category: str | None = None,
+                  world: str = "plain", depth_noise: bool = False):
+    """(frame, boxes, labels, seed used) of ``render_seeded``'s scene."""
+    frame, segmentation, objects, scene_seed = render_seeded(workcell_class, scene, seed, category, world, depth_noise)
+    boxes, labels = boxes_from_segmentation(segmentation, objects, min_pixels)
+    return frame, boxes, labels, scene_seed
 
 
 def split_indices(n: int, fractions: tuple[float, float, float], seed: int) -> dict[str, list[int]]:

@@ -29,12 +29,12 @@ import torch
 from torch import nn
 
 from perception.detector import CATEGORIES
+from perception.training.detector_data import render_seeded
 from perception.shape import CLASSES, OTHER, ShapeNet, save_weights, shape_crop
 
 SCENES = ("single", "cluttered", "stacked")
 MATCH_IOU = 0.5
 MIN_PIXELS = 150  # visible camera pixels for a renderer mask to be a sample (as the detector's boxes)
-RESEED_STRIDE = 1_000_003
 
 
 def scene_of(i: int, seed: int) -> tuple[str, str, str, int]:
@@ -45,15 +45,13 @@ def scene_of(i: int, seed: int) -> tuple[str, str, str, int]:
 def label_masks(masks: list[np.ndarray], segmentation: np.ndarray, objects) -> list[int]:
     """Class index of each mask: the category of the object it covers with IoU > MATCH_IOU (one object at most:
     a mask of two equal objects has 0.5 with each), else OTHER."""
+    truths = [(segmentation == obj.id, CLASSES.index(obj.category)) for obj in objects if obj.category in CATEGORIES]
     labels = []
     for mask in masks:
-        ids, counts = np.unique(segmentation[mask], return_counts=True)
         label = CLASSES.index(OTHER)
-        for obj in objects:
-            if obj.category in CATEGORIES and obj.id in ids:
-                gt = segmentation == obj.id
-                if (mask & gt).sum() / (mask | gt).sum() > MATCH_IOU:
-                    label = CLASSES.index(obj.category)
+        for truth, category in truths:
+            if (mask & truth).sum() / (mask | truth).sum() > MATCH_IOU:
+                label = category
         labels.append(label)
     return labels
 
@@ -63,7 +61,6 @@ def render_crops(folder: str | Path, n_scenes: int, seed: int = 9, shard: tuple[
     """Render scenes shard[0], shard[0] + shard[1], ... of ``n_scenes`` into ``folder/crops.I-of-N.npz``."""
     from hardware.errors import SceneError
     from hardware.sim import SimWorkcell
-    from hardware.sim.randomised import world_scene
     from perception.segmentation import Segmenter
 
     segmenter = Segmenter()
@@ -71,17 +68,10 @@ def render_crops(folder: str | Path, n_scenes: int, seed: int = 9, shard: tuple[
     started = time.perf_counter()
     for i in range(shard[0], n_scenes, shard[1]):
         world, scene, category, scene_seed = scene_of(i, seed)
-        for attempt in range(5):
-            try:
-                spec, variation = world_scene(world, scene, scene_seed + attempt * RESEED_STRIDE, category=category)
-                with SimWorkcell(scene=spec, seed=scene_seed + attempt * RESEED_STRIDE, variation=variation) as cell:
-                    frame = cell.robot.camera.capture()
-                    segmentation = cell.segmentation()
-                    objects = cell.objects
-                break
-            except SceneError:
-                continue
-        else:
+        try:
+            # A scene reseeded for stability keeps its own seed here: the validation split is by scene.
+            frame, segmentation, objects, _ = render_seeded(SimWorkcell, scene, scene_seed, category, world, depth_noise=True)
+        except SceneError:
             continue
         found = [m.mask for m in segmenter.objects(frame)]
         visible = [(segmentation == o.id, o.category) for o in objects]
