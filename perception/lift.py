@@ -53,6 +53,7 @@ import numpy as np
 
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
+from perception.pixels import mask_pixels
 from perception.types import Grasp2D, GraspPose, TargetMask
 
 SUPPORT_NOISE = 0.003  # m: depth noise of the support estimate near the table (add it to a clearance)
@@ -171,7 +172,7 @@ def _support_height(frame: RGBDFrame, mask: np.ndarray | None, params: LiftParam
     """Base-frame z of the surface around the object (ring outside the mask), or the table plane 0."""
     if mask is None:
         return 0.0
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     if len(vs) == 0:
         return 0.0
     h, w = mask.shape
@@ -205,10 +206,12 @@ def _thin_on_support(frame: RGBDFrame, mask: np.ndarray, floor: float, params: L
 
 def _top_height(frame: RGBDFrame, mask: np.ndarray) -> float | None:
     """Base-frame z (m) of the object's top, the 95th percentile of its mask's heights; None without depth."""
-    vs, us = np.nonzero(mask & np.isfinite(frame.depth) & (frame.depth > 0))
-    if len(vs) == 0:
+    vs, us = mask_pixels(mask)
+    d = frame.depth[vs, us]
+    seen = np.isfinite(d) & (d > 0)
+    if not seen.any():
         return None
-    return float(np.percentile(back_project(frame, us, vs, frame.depth[vs, us])[:, 2], 95))
+    return float(np.percentile(back_project(frame, us[seen], vs[seen], d[seen])[:, 2], 95))
 
 
 def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, opening_px: float,
@@ -281,7 +284,7 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     corners = _box_outline(mask, params.box_fill)
     if corners is None:
         return None
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     d = frame.depth[vs, us]
     valid = np.isfinite(d) & (d > 0)
     if valid.sum() < params.min_finger_pixels:
@@ -328,7 +331,7 @@ def _axis_coordinates(us, vs, center, angle: float) -> tuple[np.ndarray, np.ndar
 
 def _half_extent_px(mask: np.ndarray, center, angle: float, half_band_px: float) -> float:
     """How far (px) the mask reaches from ``center`` along the grasp axis, within a finger-wide band."""
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     along, across = _axis_coordinates(us, vs, center, angle)
     band = np.abs(across) <= half_band_px
     return float(np.max(np.abs(along[band]))) + 0.5 if band.any() else 0.0
@@ -424,6 +427,6 @@ def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, z_cam: float, 
     T[:3, 3] = [top[0], top[1], z_grasp]
     target_center = None
     if m is not None and m.any():
-        vs, us = np.nonzero(m)
+        vs, us = mask_pixels(m)
         target_center = back_project(frame, us.mean(), vs.mean(), z_cam)
     return GraspPose(T, float(min(opening, max_opening)), target_center, grasp)

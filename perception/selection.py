@@ -7,6 +7,7 @@ import numpy as np
 
 from perception.errors import PerceptionError, PerceptionReason
 from perception.metric import angle_difference
+from perception.pixels import mask_pixels
 from perception.postprocess import find_peaks, grasp_at
 from perception.types import Grasp2D, GraspMaps, TargetMask
 
@@ -36,7 +37,7 @@ def select_grasps(maps: GraspMaps, mask: TargetMask | np.ndarray, k: int = 5,
     outside the network's crop).
     """
     m = mask_array(mask, maps.quality.shape)
-    vs, us = np.nonzero(m)
+    vs, us = mask_pixels(m)
     if len(vs) == 0:
         raise PerceptionError(PerceptionReason.NO_GRASP_IN_MASK, "target mask is empty: select the target again")
     # Work on the mask's bounding box only: a few thousand pixels instead of the whole image.

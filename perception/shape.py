@@ -31,6 +31,7 @@ from hardware.types import RGBDFrame
 from perception.detector import CATEGORIES
 from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import heights_above_table
+from perception.pixels import mask_pixels
 from perception.training.devices import on_cpu
 
 OTHER = "other"
@@ -47,7 +48,7 @@ def shape_crop(frame: RGBDFrame, mask: np.ndarray) -> np.ndarray:
     """(2, CROP_CELLS, CROP_CELLS) float32: the mask and its heights (``HEIGHT_SCALE`` per metre) on the metric
     grid centred on the mask's centroid, the mask's long axis along the rows."""
     mask = np.asarray(mask, dtype=bool)
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     if us.size < 3:
         return np.zeros((2, CROP_CELLS, CROP_CELLS), np.float32)
     rows, cols = mask.shape

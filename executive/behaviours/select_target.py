@@ -15,6 +15,7 @@ from hardware.types import RGBDFrame
 from perception.appearance import colour_match, colour_signature, same_colour
 from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import pixels_for_distance
+from perception.pixels import mask_pixels
 from perception.preprocess import CropTransform
 from perception.category import find_target
 from perception.segmentation import PointPrompt
@@ -107,7 +108,7 @@ class SelectTarget(StageBehaviour):
         """``maps`` when the network's view held the whole target, else the network again on a crop of the
         same size centred on the target: the centred view covers only the middle of the workspace."""
         crop = self.stack.grasp_net.default_crop(frame)
-        vs, us = np.nonzero(mask.mask)
+        vs, us = mask_pixels(mask.mask)
         rows, cols = crop.camera_slices
         margin = TARGET_CROP_MARGIN_PX
         if (us.min() - margin >= cols.start and us.max() + margin < cols.stop

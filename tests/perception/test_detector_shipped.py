@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from perception.detector import CATEGORIES, DEFAULT_WEIGHTS, Detector, box_iou, find_category
+from perception.detector import CATEGORIES, DEFAULT_WEIGHTS, Detector, box_iou, find_category, flatten_outputs, load_network
 from perception.training.detector_data import boxes_from_segmentation
 from perception.errors import PerceptionError
 
@@ -89,3 +89,13 @@ def test_box_prompt_with_the_cells_votes_takes_the_named_object_not_its_support(
     found = detector.find(frame, category)
     assert iou(segment(frame, BoxPrompt(*found.box)).mask) < 0.2
     assert iou(segment(frame, BoxPrompt(*found.box, votes=found.votes)).mask) >= 0.8
+
+
+def test_the_folded_network_gives_the_trained_networks_outputs(detector):
+    trained, _ = load_network(DEFAULT_WEIGHTS)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in detector.model.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in trained.modules())  # the fold works on a copy
+    x = torch.rand(2, len(detector.channels), detector.input_size[1], detector.input_size[0])
+    with torch.no_grad():
+        for folded, unfolded in zip(flatten_outputs(detector.model(x)), flatten_outputs(trained(x))):
+            torch.testing.assert_close(folded, unfolded, atol=1e-4, rtol=1e-4)
