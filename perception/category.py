@@ -7,17 +7,23 @@ mask is taken when the classifier gives the named category at least ``CONFIRM_PR
 (no box, or a box on something of another shape: a yellow box is not a banana) every object in view is
 segmented (``Segmenter.objects``) and classified, and the target is, of the objects whose likeliest class
 is the category with at least ``MIN_PROBABILITY``, the likeliest; with none, the category is not in view.
+An object cut in two by another lying across it (a crocodile over a turtle) reads as two shapes of
+nothing: every two masks that touch are asked about as one as well, and that pair is taken only when the
+classifier is sure of it (``MIN_PAIR_PROBABILITY``).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Callable
 
+import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
 from perception.detector import Detection, check_category
 from perception.errors import PerceptionError, PerceptionReason
+from perception.pixels import mask_pixels
 from perception.segmentation import BoxPrompt
 from perception.shape import CLASSES, ShapeClassifier
 from perception.types import TargetMask
@@ -27,6 +33,10 @@ from perception.types import TargetMask
 # world; a box on something the classifier is sure is another shape is the randomised world's usual mistake.
 CONFIRM_PROBABILITY = 0.1
 MIN_PROBABILITY = 0.3
+# Also tuned there (0.8-0.9 alike): a pair of pieces classified at 0.9 found 4 more of 457 targets, for 2 more
+# false boxes in 1,343 absent categories; lower, the unions of two objects start to pass.
+MIN_PAIR_PROBABILITY = 0.9
+PAIR_GAP_PX = 2  # the segmenter's cut between two pieces of one object is a pixel or two wide
 
 
 @dataclass(frozen=True)
@@ -40,8 +50,25 @@ class CategoryTarget:
 
 
 def mask_box(mask: np.ndarray) -> tuple[float, float, float, float]:
-    vs, us = np.nonzero(mask)
+    vs, us = mask_pixels(mask)
     return float(us.min()), float(vs.min()), float(us.max() + 1), float(vs.max() + 1)
+
+
+def touching_pairs(masks: list[np.ndarray], gap_px: int = PAIR_GAP_PX) -> list[tuple[int, int]]:
+    """Index pairs (a < b) of the masks with pixels at most ``gap_px`` apart (in rows and in columns)."""
+    boxes = [cv2.boundingRect(np.ascontiguousarray(m, dtype=bool).view(np.uint8)) for m in masks]
+    kernel = np.ones((2 * gap_px + 1,) * 2, np.uint8)
+    pairs = []
+    for a, b in itertools.combinations(range(len(masks)), 2):
+        (ua, va, wa, ha), (ub, vb, wb, hb) = boxes[a], boxes[b]
+        if ua > ub + wb + gap_px or ub > ua + wa + gap_px or va > vb + hb + gap_px or vb > va + ha + gap_px:
+            continue
+        u0, v0 = max(min(ua, ub) - gap_px, 0), max(min(va, vb) - gap_px, 0)
+        u1, v1 = max(ua + wa, ub + wb) + gap_px, max(va + ha, vb + hb) + gap_px
+        near = cv2.dilate(np.asarray(masks[a][v0:v1, u0:u1], dtype=np.uint8), kernel) > 0
+        if (near & masks[b][v0:v1, u0:u1]).any():
+            pairs.append((a, b))
+    return pairs
 
 
 def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, objects: Callable,
@@ -70,13 +97,18 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
             return CategoryTarget(mask, found, "detector")
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"
     masks = objects(frame)
-    if masks:
-        probabilities = shapes.probabilities(frame, [m.mask for m in masks])
+    pairs = touching_pairs([m.mask for m in masks])
+    candidates = masks + [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
+                          for a, b in pairs]
+    if candidates:
+        probabilities = shapes.probabilities(frame, [m.mask for m in candidates])
         column = CLASSES.index(name)
+        needed = np.r_[np.full(len(masks), MIN_PROBABILITY), np.full(len(pairs), MIN_PAIR_PROBABILITY)]
         p = np.where(probabilities.argmax(axis=1) == column, probabilities[:, column], 0.0)
+        p = np.where(p >= needed, p, 0.0)
         best = int(np.argmax(p))
-        if p[best] >= MIN_PROBABILITY:
-            target = masks[best]
+        if p[best] > 0.0:
+            target = candidates[best]
             return CategoryTarget(target, Detection(mask_box(target.mask), name, float(p[best])), "shape")
     raise PerceptionError(PerceptionReason.TARGET_NOT_FOUND,
                           f"no {name} in view: {refused}, and none of the {len(masks)} objects seen has a {name}'s shape")

@@ -4,11 +4,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from perception.category import find_target
+from perception.category import find_target, touching_pairs
 from perception.detector import CATEGORIES, Detection, Detector
-from perception.errors import PerceptionError
+from perception.errors import PerceptionError, PerceptionReason
 from perception.segmentation import segment, segment_objects
 from perception.shape import ShapeClassifier
+from perception.types import TargetMask
 
 sim = pytest.importorskip("hardware.sim")
 from hardware.sim.randomised import world_scene  # noqa: E402
@@ -102,3 +103,49 @@ def test_an_absent_or_unknown_category_is_refused_in_one_line(detector, shapes):
     with pytest.raises(PerceptionError) as unknown:
         find_target(frame, "unicorn", detector, segment, segment_objects, shapes)
     assert unknown.value.reason == "unknown_category" and "banana" in str(unknown.value)
+
+
+def test_masks_touch_within_the_gap_and_not_across_a_wider_one():
+    ell, near, far, inside_box = (np.zeros((40, 60), bool) for _ in range(4))
+    ell[10:30, 5:20] = True
+    ell[0:10, 5:8] = True  # an L: its box reaches the top of the image
+    near[10:30, 21:35] = True  # 2 px from the L
+    far[10:30, 40:50] = True  # 6 px from near
+    inside_box[0:4, 17:20] = True  # inside the L's box, 7 px from its pixels
+    assert touching_pairs([ell, near, far, inside_box]) == [(0, 1)]
+    assert touching_pairs([ell, near, far, inside_box], gap_px=6) == [(0, 1), (1, 2)]
+
+
+class NoBox:
+    def find(self, frame, category):
+        raise PerceptionError(PerceptionReason.TARGET_NOT_FOUND, f"no {category} detected")
+
+
+def halves(mask: np.ndarray, gap_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mask cut in two across its long axis, with ``gap_px`` of it taken out between the halves."""
+    vs, us = np.nonzero(mask)
+    x, y = us - us.mean(), vs - vs.mean()
+    angle = 0.5 * np.arctan2(2 * np.mean(x * y), np.mean(x * x) - np.mean(y * y))
+    along = x * np.cos(angle) + y * np.sin(angle)
+    first, second = np.zeros_like(mask), np.zeros_like(mask)
+    first[vs[along < -gap_px / 2], us[along < -gap_px / 2]] = True
+    second[vs[along > gap_px / 2], us[along > gap_px / 2]] = True
+    return first, second
+
+
+def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
+    # Neither half of this horse has a horse's shape (the classifier: "other"), the two together have.
+    frame, ids, objects = render("randomised", "cluttered", 7121, "horse")
+    horse = next(k for k, c in objects if c == "horse")
+    others = [TargetMask(ids == k, 0.9, "point") for k, c in objects if k != horse]
+
+    def cut_objects(gap_px):
+        pieces = [TargetMask(half, 0.9, "point") for half in halves(ids == horse, gap_px)]
+        return lambda frame: pieces + others
+
+    target = find_target(frame, "horse", NoBox(), segment, cut_objects(1), shapes)
+    assert target.found_by == "shape" and target.detection.confidence >= 0.9
+    assert iou(target.mask.mask, ids == horse) >= 0.95
+    with pytest.raises(PerceptionError) as apart:  # halves a finger's width apart are two things
+        find_target(frame, "horse", NoBox(), segment, cut_objects(12), shapes)
+    assert apart.value.reason == "target_not_found"
