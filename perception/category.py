@@ -23,7 +23,7 @@ import numpy as np
 from hardware.types import RGBDFrame
 from perception.detector import Detection, check_category
 from perception.errors import PerceptionError, PerceptionReason
-from perception.pixels import mask_pixels
+from perception.pixels import bounding_box
 from perception.segmentation import BoxPrompt
 from perception.shape import CLASSES, ShapeClassifier
 from perception.types import TargetMask
@@ -50,13 +50,14 @@ class CategoryTarget:
 
 
 def mask_box(mask: np.ndarray) -> tuple[float, float, float, float]:
-    vs, us = mask_pixels(mask)
-    return float(us.min()), float(vs.min()), float(us.max() + 1), float(vs.max() + 1)
+    """(u0, v0, u1, v1) of a non-empty mask, the detector's box convention."""
+    u, v, width, height = bounding_box(mask)
+    return float(u), float(v), float(u + width), float(v + height)
 
 
 def touching_pairs(masks: list[np.ndarray], gap_px: int = PAIR_GAP_PX) -> list[tuple[int, int]]:
     """Index pairs (a < b) of the masks with pixels at most ``gap_px`` apart (in rows and in columns)."""
-    boxes = [cv2.boundingRect(np.ascontiguousarray(m, dtype=bool).view(np.uint8)) for m in masks]
+    boxes = [bounding_box(m) for m in masks]
     kernel = np.ones((2 * gap_px + 1,) * 2, np.uint8)
     pairs = []
     for a, b in itertools.combinations(range(len(masks)), 2):

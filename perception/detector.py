@@ -25,7 +25,6 @@ which RGB alone leaves to be guessed when objects come in any colour.
 """
 from __future__ import annotations
 
-import copy
 import json
 import math
 import pickle
@@ -36,10 +35,10 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
-from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
+from perception.folding import fold_batchnorm
 from perception.lift import heights_above_table
 from perception.training.devices import on_cpu
 
@@ -377,17 +376,6 @@ def conform_to_state_dict(model: nn.Module, state_dict: dict[str, torch.Tensor])
         parent_name, _, child = name.rpartition(".")
         parent = model.get_submodule(parent_name) if parent_name else model
         setattr(parent, child, replacement)
-
-
-def fold_batchnorm(model: DetectorNet) -> DetectorNet:
-    """A copy of ``model`` in eval mode with every ``Conv``'s BatchNorm folded into its conv: the same outputs
-    (to float rounding) for about 1.7 ms less per frame on the 2-core machine."""
-    folded = copy.deepcopy(model).eval()
-    for module in folded.modules():
-        if isinstance(module, Conv) and isinstance(module.bn, nn.BatchNorm2d):
-            module.conv = fuse_conv_bn_eval(module.conv, module.bn)
-            module.bn = nn.Identity()
-    return folded
 
 
 def save_weights(model: DetectorNet, path: Path, metadata: dict) -> None:

@@ -21,7 +21,6 @@ reference checkpoint.
 from __future__ import annotations
 
 import _compat_pickle
-import copy
 import json
 import os
 import pickle
@@ -34,10 +33,10 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
+from perception.folding import fold_batchnorm
 from perception.postprocess import PostprocessParams, maps_to_camera, postprocess_net_output
 from perception.preprocess import NET_INPUT_SIZE, CropTransform, preprocess, table_pixels_per_metre
 from perception.training.devices import on_cpu
@@ -111,27 +110,6 @@ class GenerativeResnet(nn.Module):
         x = F.relu(self.bn5(self.conv5(x)))
         x = self.dropout(self.conv6(x))
         return self.pos_output(x), self.cos_output(x), self.sin_output(x), self.width_output(x)
-
-
-def _fold_pair(module: nn.Module, conv_name: str, bn_name: str) -> None:
-    conv, bn = getattr(module, conv_name), getattr(module, bn_name)
-    setattr(module, conv_name, fuse_conv_bn_eval(conv, bn, transpose=isinstance(conv, nn.ConvTranspose2d)))
-    setattr(module, bn_name, nn.Identity())
-
-
-def fold_batchnorm(model: GenerativeResnet) -> GenerativeResnet:
-    """A copy of ``model`` in eval mode with every BatchNorm folded into the conv before it.
-
-    Same outputs (to float rounding) with five fewer passes over the feature maps.
-    """
-    folded = copy.deepcopy(model).eval()
-    for i in range(1, 6):
-        _fold_pair(folded, f"conv{i}", f"bn{i}")
-    for i in range(1, 6):
-        block = getattr(folded, f"res{i}")
-        _fold_pair(block, "conv1", "bn1")
-        _fold_pair(block, "conv2", "bn2")
-    return folded
 
 
 # ----------------------------------------------------------------------------------------------

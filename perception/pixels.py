@@ -10,9 +10,13 @@ import cv2
 import numpy as np
 
 
+def bounding_box(mask: np.ndarray) -> tuple[int, int, int, int]:
+    """(col, row, width, height) of the true pixels of an HxW mask; (0, 0, 0, 0) for an empty one."""
+    return cv2.boundingRect(np.ascontiguousarray(mask, dtype=bool).view(np.uint8))
+
+
 def mask_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(rows, cols) of the true pixels of an HxW mask, as ``np.nonzero(mask)`` gives them, in its order."""
-    mask = np.ascontiguousarray(mask, dtype=bool)
-    col, row, width, height = cv2.boundingRect(mask.view(np.uint8))
-    rows, cols = np.nonzero(mask[row : row + height, col : col + width])
+    col, row, width, height = bounding_box(mask)
+    rows, cols = np.nonzero(np.asarray(mask, dtype=bool)[row : row + height, col : col + width])
     return rows + row, cols + col

@@ -16,7 +16,6 @@ detector's box and about every object the segmenter finds (``perception.category
 """
 from __future__ import annotations
 
-import copy
 import json
 import pickle
 from pathlib import Path
@@ -25,11 +24,11 @@ import cv2
 import numpy as np
 import torch
 from torch import nn
-from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from hardware.types import RGBDFrame
 from perception.detector import CATEGORIES
 from perception.errors import PerceptionError, PerceptionReason
+from perception.folding import fold_batchnorm
 from perception.lift import heights_above_table
 from perception.pixels import mask_pixels
 from perception.training.devices import on_cpu
@@ -112,19 +111,6 @@ def save_weights(model: ShapeNet, path: Path, metadata: dict) -> None:
                     height_scale=HEIGHT_SCALE, parameters=int(sum(p.numel() for p in model.parameters())))
     torch.save({"format": WEIGHTS_FORMAT, "state_dict": on_cpu(model.state_dict())}, path)
     path.with_suffix(".json").write_text(json.dumps(metadata, indent=2) + "\n")
-
-
-def fold_batchnorm(model: ShapeNet) -> ShapeNet:
-    """A copy of ``model`` in eval mode with every BatchNorm folded into the conv before it (same outputs, less work)."""
-    folded = copy.deepcopy(model).eval()
-    layers, kept = list(folded.features), []
-    for layer in layers:
-        if isinstance(layer, nn.BatchNorm2d) and kept and isinstance(kept[-1], nn.Conv2d):
-            kept[-1] = fuse_conv_bn_eval(kept[-1], layer)
-        else:
-            kept.append(layer)
-    folded.features = nn.Sequential(*kept)
-    return folded
 
 
 class ShapeClassifier:

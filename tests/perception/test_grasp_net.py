@@ -14,7 +14,8 @@ import torch
 from hardware.types import RGBDFrame
 from perception import grasp_net
 from perception.errors import PerceptionError
-from perception.grasp_net import GenerativeResnet, GraspNetwork, configure_threads, fold_batchnorm, read_checkpoint
+from perception.folding import fold_batchnorm
+from perception.grasp_net import GenerativeResnet, GraspNetwork, configure_threads, read_checkpoint
 
 torch.set_num_threads(1)
 
