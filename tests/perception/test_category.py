@@ -134,7 +134,8 @@ def halves(mask: np.ndarray, gap_px: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
-    # Neither half of this horse has a horse's shape (the classifier: "other"), the two together have.
+    # The two halves together have a horse's shape (p 0.97 with the shipped classifier), more surely than
+    # the front half alone (0.72; the back half reads "other").
     frame, ids, objects = render("randomised", "cluttered", 7121, "horse")
     horse = next(k for k, c in objects if c == "horse")
     others = [TargetMask(ids == k, 0.9, "point") for k, c in objects if k != horse]
@@ -146,6 +147,10 @@ def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
     target = find_target(frame, "horse", NoBox(), segment, cut_objects(1), shapes)
     assert target.found_by == "shape" and target.detection.confidence >= 0.9
     assert iou(target.mask.mask, ids == horse) >= 0.95
-    with pytest.raises(PerceptionError) as apart:  # halves a finger's width apart are two things
-        find_target(frame, "horse", NoBox(), segment, cut_objects(12), shapes)
-    assert apart.value.reason == "target_not_found"
+    # Halves a finger's width apart are two things: never offered as one, at most a half is taken.
+    try:
+        apart = find_target(frame, "horse", NoBox(), segment, cut_objects(12), shapes).mask.mask
+    except PerceptionError as exc:
+        assert exc.reason == "target_not_found"
+    else:
+        assert any(iou(apart, half) == 1.0 for half in halves(ids == horse, 12))
