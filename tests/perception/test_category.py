@@ -140,17 +140,17 @@ def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
     horse = next(k for k, c in objects if c == "horse")
     others = [TargetMask(ids == k, 0.9, "point") for k, c in objects if k != horse]
 
-    def cut_objects(gap_px):
-        pieces = [TargetMask(half, 0.9, "point") for half in halves(ids == horse, gap_px)]
-        return lambda frame: pieces + others
+    def cut_objects(pieces):
+        return lambda frame: [TargetMask(piece, 0.9, "point") for piece in pieces] + others
 
-    target = find_target(frame, "horse", NoBox(), segment, cut_objects(1), shapes)
+    target = find_target(frame, "horse", NoBox(), segment, cut_objects(halves(ids == horse, 1)), shapes)
     assert target.found_by == "shape" and target.detection.confidence >= 0.9
     assert iou(target.mask.mask, ids == horse) >= 0.95
     # Halves a finger's width apart are two things: never offered as one, at most a half is taken.
+    apart = halves(ids == horse, 12)
     try:
-        apart = find_target(frame, "horse", NoBox(), segment, cut_objects(12), shapes).mask.mask
+        taken = find_target(frame, "horse", NoBox(), segment, cut_objects(apart), shapes).mask.mask
     except PerceptionError as exc:
         assert exc.reason == "target_not_found"
     else:
-        assert any(iou(apart, half) == 1.0 for half in halves(ids == horse, 12))
+        assert any(np.array_equal(taken, half) for half in apart)
