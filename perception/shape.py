@@ -39,6 +39,7 @@ CROP_CELLS = 64
 CELL_M = 0.004  # 64 cells of 4 mm: 25.6 cm, the longest toy with room around it
 FOOT_RING_PX = 6  # camera pixels around the mask that show what the object stands on
 HEIGHT_SCALE = 10.0  # network units per metre of height: a 10 cm tall object reads 1
+MAX_HEIGHT_M = 0.3  # heights the network reads are capped here: 99.9 % of the category crops stand below 0.16 m
 DEFAULT_WEIGHTS = Path(__file__).resolve().parent / "weights" / "shapes.pt"
 WEIGHTS_FORMAT = "grasp-executive-shapes/1"
 
@@ -100,6 +101,10 @@ class ShapeNet(nn.Module):
         self.classify = nn.Sequential(nn.Flatten(), nn.Dropout(0.2), nn.Linear(c_in * (CROP_CELLS >> len(widths)) ** 2, num_classes))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        # The arm at its home pose and flying pixels read 0.5-0.7 m in some masks; uncapped, those few crops
+        # set the first BatchNorm's statistics, and validation accuracy swung by 5-12 points between the last
+        # epochs of a training at a learning rate near zero.
+        x = torch.cat([x[:, :1], x[:, 1:].clamp(max=MAX_HEIGHT_M * HEIGHT_SCALE)], dim=1)
         return self.classify(self.features(x))
 
 

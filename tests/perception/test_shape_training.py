@@ -11,7 +11,7 @@ import torch
 from test_shape_crop import bar_frame
 
 from perception.errors import PerceptionError
-from perception.shape import CLASSES, OTHER, ShapeClassifier, ShapeNet, shape_crop
+from perception.shape import CLASSES, HEIGHT_SCALE, MAX_HEIGHT_M, OTHER, ShapeClassifier, ShapeNet, shape_crop
 from perception.training.shape_training import ShapeTrainConfig, label_masks, scene_of, train, train_and_save
 
 
@@ -38,6 +38,24 @@ def test_scenes_cycle_through_worlds_scene_types_and_categories():
     assert {w for w, *_ in drawn} == {"plain", "randomised"} and sum(w == "plain" for w, *_ in drawn) == 15
     assert {c for _, _, c, _ in drawn} == set(CLASSES) - {OTHER}
     assert len({s for *_, s in drawn}) == 60 and min(s for *_, s in drawn) == 900000
+
+
+@torch.no_grad()
+def test_the_network_reads_heights_up_to_its_cap_and_no_higher():
+    torch.manual_seed(0)
+    model = ShapeNet().eval()
+    crop = torch.zeros(1, 2, 64, 64)
+    crop[0, 0, 20:44, 24:40] = 1.0
+    cap = MAX_HEIGHT_M * HEIGHT_SCALE
+
+    def reading(top: float) -> torch.Tensor:
+        view = crop.clone()
+        view[0, 1, 20:44, 24:40] = 0.5
+        view[0, 1, 28:36, 28:36] = top  # a bump on the object
+        return model(view)
+
+    assert torch.equal(reading(2 * cap), reading(cap))  # the arm or a flying pixel reads as the cap
+    assert not torch.allclose(reading(0.9 * cap), reading(0.6 * cap))  # below it, every height counts
 
 
 def bars_and_squares(n: int, rng: np.random.Generator):
