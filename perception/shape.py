@@ -101,8 +101,8 @@ class ShapeNet(nn.Module):
         self.classify = nn.Sequential(nn.Flatten(), nn.Dropout(0.2), nn.Linear(c_in * (CROP_CELLS >> len(widths)) ** 2, num_classes))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        # The arm at its home pose and flying pixels read 0.5-0.7 m in some masks; uncapped, those few crops
-        # set the first BatchNorm's statistics, and validation accuracy swung by 5-12 points between the last
+        # Masks at the image's lower edge, where the arm stands, read 0.5-0.7 m; uncapped, those few crops set
+        # the first BatchNorm's statistics, and validation accuracy swung by 5-12 points between the last
         # epochs of a training at a learning rate near zero.
         x = torch.cat([x[:, :1], x[:, 1:].clamp(max=MAX_HEIGHT_M * HEIGHT_SCALE)], dim=1)
         return self.classify(self.features(x))
