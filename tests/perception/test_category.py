@@ -134,8 +134,8 @@ def halves(mask: np.ndarray, gap_px: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
-    # The two halves together have a horse's shape (p 0.97 with the shipped classifier), more surely than
-    # the front half alone (0.72; the back half reads "other").
+    # The two halves together have a horse's shape, more surely than the front half alone (the weights of
+    # 69c28a3: 0.98 against 0.77; the back half reads "other").
     frame, ids, objects = render("randomised", "cluttered", 7121, "horse")
     horse = next(k for k, c in objects if c == "horse")
     others = [TargetMask(ids == k, 0.9, "point") for k, c in objects if k != horse]

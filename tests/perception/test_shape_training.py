@@ -54,7 +54,7 @@ def test_the_network_reads_heights_up_to_its_cap_and_no_higher():
         view[0, 1, 28:36, 28:36] = top  # a bump on the object
         return model(view)
 
-    assert torch.equal(reading(2 * cap), reading(cap))  # the arm or a flying pixel reads as the cap
+    assert torch.equal(reading(2 * cap), reading(cap))  # the arm's pixels read as the cap
     assert not torch.allclose(reading(0.9 * cap), reading(0.6 * cap))  # below it, every height counts
 
 
