@@ -9,7 +9,9 @@ segmented (``Segmenter.objects``) and classified, and the target is, of the obje
 is the category with at least ``MIN_PROBABILITY``, the likeliest; with none, the category is not in view.
 An object cut in two by another lying across it (a crocodile over a turtle) reads as two shapes of
 nothing: every two masks that touch are asked about as one as well, and that pair is taken only when the
-classifier is sure of it (``MIN_PAIR_PROBABILITY``).
+classifier is sure of it (``MIN_PAIR_PROBABILITY``). Two objects side by side in one mask (a mango against a
+dinosaur) read as neither: a mask with a neck is also asked about as the pieces the neck divides
+(``neck_pieces``), each taken at ``MIN_PIECE_PROBABILITY``.
 """
 from __future__ import annotations
 
@@ -37,6 +39,12 @@ MIN_PROBABILITY = 0.3
 # false boxes in 1,343 absent categories; lower, the unions of two objects start to pass.
 MIN_PAIR_PROBABILITY = 0.9
 PAIR_GAP_PX = 2  # the segmenter's cut between two pieces of one object is a pixel or two wide
+# Tuned there as well: pieces of at least a fifth of their mask (0.15-0.3 alike) taken at 0.6 (0.6-0.8 alike,
+# 0.5 let two more false boxes pass) found 2 more targets under random colours for no false box.
+MIN_PIECE_PROBABILITY = 0.6
+MIN_PIECE_SHARE = 0.2
+MIN_NECK_CORE_PX = 15  # an eroded mask's part this large is a lobe, a smaller one a limb's tip
+MIN_SPLIT_AREA_PX = 300  # two objects of at least 150 visible pixels each
 
 
 @dataclass(frozen=True)
@@ -72,6 +80,47 @@ def touching_pairs(masks: list[np.ndarray], gap_px: int = PAIR_GAP_PX) -> list[t
     return pairs
 
 
+def neck_pieces(mask: np.ndarray) -> list[np.ndarray]:
+    """The pieces a neck divides ``mask`` into, two or more, each at least ``MIN_PIECE_SHARE`` of it; else [].
+
+    The mask is eroded, a pixel of distance from its edge at a time, until its core falls apart into two or
+    more lobes of ``MIN_NECK_CORE_PX``; every pixel of the mask goes to the nearest lobe.
+    """
+    if np.count_nonzero(mask) < MIN_SPLIT_AREA_PX:
+        return []
+    u, v, width, height = bounding_box(mask)
+    window = np.pad(np.asarray(mask[v:v + height, u:u + width], dtype=np.uint8), 1)
+    inside = cv2.distanceTransform(window, cv2.DIST_L2, 5)
+    for radius in np.arange(2.0, float(inside.max())):
+        count, cores, stats, _ = cv2.connectedComponentsWithStats((inside > radius).astype(np.uint8), connectivity=8)
+        lobes = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= MIN_NECK_CORE_PX]
+        if len(lobes) < 2:
+            continue
+        seeds = np.isin(cores, lobes)
+        # Each pixel labelled with its nearest seed pixel, whose core names the lobe.
+        _, nearest = cv2.distanceTransformWithLabels((~seeds).astype(np.uint8), cv2.DIST_L2, 5,
+                                                     labelType=cv2.DIST_LABEL_PIXEL)
+        lobe_of = np.zeros(int(nearest.max()) + 1, np.int32)
+        lobe_of[nearest[seeds]] = cores[seeds]
+        owner = np.where(window > 0, lobe_of[nearest], 0)[1:-1, 1:-1]
+        pieces = []
+        for k in lobes:
+            piece = np.zeros_like(mask, dtype=bool)
+            piece[v:v + height, u:u + width] = owner == k
+            if np.count_nonzero(piece) >= MIN_PIECE_SHARE * np.count_nonzero(mask):
+                pieces.append(piece)
+        return pieces if len(pieces) >= 2 else []
+    return []
+
+
+def joined_and_cut(masks: list[TargetMask]) -> tuple[list[TargetMask], list[TargetMask]]:
+    """The search's other candidates beside ``masks``: every two that touch, as one (rated as the worse of
+    the two), and each one's neck pieces (rated as the mask)."""
+    pairs = [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
+             for a, b in touching_pairs([m.mask for m in masks])]
+    return pairs, [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]
+
+
 def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, objects: Callable,
                 shapes: ShapeClassifier | None) -> CategoryTarget:
     """The target of ``grasp <category>``: ``detector.find`` and ``segment(frame, BoxPrompt)``, checked and, where
@@ -98,13 +147,13 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
             return CategoryTarget(mask, found, "detector")
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"
     masks = objects(frame)
-    pairs = touching_pairs([m.mask for m in masks])
-    candidates = masks + [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
-                          for a, b in pairs]
+    pairs, pieces = joined_and_cut(masks)
+    candidates = masks + pairs + pieces
     if candidates:
         probabilities = shapes.probabilities(frame, [m.mask for m in candidates])
         column = CLASSES.index(name)
-        needed = np.r_[np.full(len(masks), MIN_PROBABILITY), np.full(len(pairs), MIN_PAIR_PROBABILITY)]
+        needed = np.r_[np.full(len(masks), MIN_PROBABILITY), np.full(len(pairs), MIN_PAIR_PROBABILITY),
+                       np.full(len(pieces), MIN_PIECE_PROBABILITY)]
         p = np.where(probabilities.argmax(axis=1) == column, probabilities[:, column], 0.0)
         p = np.where(p >= needed, p, 0.0)
         best = int(np.argmax(p))

@@ -23,6 +23,9 @@ from perception.types import TargetMask
 # Working pixels from the foreground's edge that a seed of Segmenter.objects needs: thinner slivers are
 # the outline's left-overs, not objects.
 MIN_OBJECT_RADIUS = 2
+# ...unless a thin piece of foreground that no mask took is this large (working pixels): a tape far from the
+# camera is a ring narrower than a seed's radius. Tuned on eval_category_search's seeds 6000-6029 (15-60 alike).
+MIN_THIN_OBJECT_AREA = 30
 
 
 class Segmenter:
@@ -53,7 +56,8 @@ class Segmenter:
     def objects(self, frame: RGBDFrame) -> list[TargetMask]:
         """Every object in view, one mask each, largest first: the frame is prepared once and clicked,
         in turn, at the most interior foreground pixel that no mask holds yet (the way MobileSAMv2 prompts
-        "segment everything"). Category mode reads the objects' shapes from these masks.
+        "segment everything"), then each thin piece of foreground left that is at least
+        ``MIN_THIN_OBJECT_AREA`` large. Category mode reads the objects' shapes from these masks.
 
         Raises PerceptionError ``bad_frame`` or ``no_plane``; a table with nothing on it gives [].
         """
@@ -62,21 +66,37 @@ class Segmenter:
         scene = prepare(frame, p)
         left = (scene.parts.labels > 0).astype(np.uint8)
         masks = []
-        while True:
-            inside = cv2.distanceTransform(left, cv2.DIST_L2, 3)
-            i, j = np.unravel_index(int(np.argmax(inside)), inside.shape)
-            if inside[i, j] < MIN_OBJECT_RADIUS:
-                break
+
+        def take(i: int, j: int) -> TargetMask | None:
             prompt = PointPrompt(j * p.scale, i * p.scale)
             region = with_container(scene, point_region(scene, prompt, p), p)
             left[region.rows, region.cols][region.mask] = 0
             # A region that misses its own seed (the container rule gives the floor back) must not be found again.
             cv2.circle(left, (int(j), int(i)), MIN_OBJECT_RADIUS, 0, -1)
             try:
-                masks.append(self._finished(scene, frame, region, prompt))
+                return self._finished(scene, frame, region, prompt)
             except PerceptionError as exc:
                 if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT:
                     raise
+                return None
+
+        while True:
+            inside = cv2.distanceTransform(left, cv2.DIST_L2, 3)
+            i, j = np.unravel_index(int(np.argmax(inside)), inside.shape)
+            if inside[i, j] < MIN_OBJECT_RADIUS:
+                break
+            if (mask := take(i, j)) is not None:
+                masks.append(mask)
+        count, pieces, stats, _ = cv2.connectedComponentsWithStats(left, connectivity=8)
+        for k in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= MIN_THIN_OBJECT_AREA) + 1:
+            piece = (pieces == k) & (left > 0)  # what an earlier thin object took is no longer left
+            if np.count_nonzero(piece) < MIN_THIN_OBJECT_AREA:
+                continue
+            inside = cv2.distanceTransform(np.pad(piece, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
+            mask = take(*np.unravel_index(int(np.argmax(inside)), inside.shape))
+            # A seed on an object's left-over outline finds that object again.
+            if mask is not None and all(np.count_nonzero(mask.mask & m.mask) < 0.5 * np.count_nonzero(mask.mask) for m in masks):
+                masks.append(mask)
         return sorted(masks, key=lambda m: -int(m.mask.sum()))
 
     def _finished(self, scene, frame: RGBDFrame, region, prompt: PointPrompt | BoxPrompt) -> TargetMask:

@@ -1,10 +1,11 @@
 """Category mode's target (perception.category.find_target) on rendered scenes, with the shipped weights."""
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
-from perception.category import find_target, touching_pairs
+from perception.category import MIN_PIECE_SHARE, find_target, neck_pieces, touching_pairs
 from perception.detector import CATEGORIES, Detection, Detector
 from perception.errors import PerceptionError, PerceptionReason
 from perception.segmentation import segment, segment_objects
@@ -154,3 +155,39 @@ def test_an_object_cut_in_two_is_found_as_the_pair_of_its_pieces(shapes):
         assert exc.reason == "target_not_found"
     else:
         assert any(np.array_equal(taken, half) for half in apart)
+
+
+def disc(shape: tuple[int, int], centre: tuple[int, int], radius: int) -> np.ndarray:
+    v, u = np.ogrid[: shape[0], : shape[1]]
+    return (u - centre[0]) ** 2 + (v - centre[1]) ** 2 <= radius ** 2
+
+
+def test_a_mask_with_a_neck_is_cut_at_it_and_one_without_is_not():
+    left, right = disc((60, 100), (25, 30), 14), disc((60, 100), (70, 30), 12)
+    neck = np.zeros_like(left)
+    neck[28:32, 25:70] = True  # 4 px wide, between the two discs' centres
+    pieces = neck_pieces(left | right | neck)
+    assert len(pieces) == 2
+    assert sorted(max(iou(p, d) for p in pieces) >= 0.9 for d in (left, right)) == [True, True]
+    assert not (pieces[0] & pieces[1]).any() and np.array_equal(pieces[0] | pieces[1], left | right | neck)
+    ellipse = np.zeros((60, 100), np.uint8)
+    cv2.ellipse(ellipse, (50, 30), (35, 14), 20, 0, 360, 1, -1)
+    assert neck_pieces(ellipse > 0) == []
+    # A lobe too small to be an object of its own (a limb) leaves the mask whole.
+    limb = disc((60, 100), (58, 30), 5)
+    limb_neck = np.zeros_like(left)
+    limb_neck[29:31, 25:58] = True
+    assert np.count_nonzero(limb) < MIN_PIECE_SHARE * np.count_nonzero(left | limb | limb_neck)
+    assert neck_pieces(left | limb | limb_neck) == []
+
+
+def test_a_mango_in_one_mask_with_a_dinosaur_is_found_as_its_piece(shapes):
+    # Randomised cluttered scene 6025 (a tuning seed of eval_category_search): the segmenter takes the mango
+    # and the dinosaur it touches as one object, which reads as neither.
+    spec, variation = world_scene("randomised", "cluttered", 6025)
+    with sim.SimWorkcell(scene=spec, seed=6025, variation=variation) as cell:
+        frame, ids = cell.robot.camera.capture(), cell.segmentation()
+        mango = ids == next(o.id for o in cell.objects if o.category == "mango")
+    assert max(iou(m.mask, mango) for m in segment_objects(frame)) < 0.7
+    target = find_target(frame, "mango", NoBox(), segment, segment_objects, shapes)
+    assert target.found_by == "shape" and iou(target.mask.mask, mango) >= 0.8

@@ -114,3 +114,26 @@ def test_segment_everything_on_a_bare_table_finds_nothing():
     with sim.SimWorkcell(scene=sim.SceneSpec(name="empty", seed=0, objects=()), seed=0, depth_noise=True) as cell:
         frame = cell.robot.camera.capture()
     assert Segmenter().objects(frame) == []
+
+
+def test_segment_everything_takes_a_ring_thinner_than_a_seed(monkeypatch):
+    # A tape far from the camera (randomised world, stacked scene 6008, one of the tuning seeds): its ring
+    # is narrower than MIN_OBJECT_RADIUS working pixels, so no seed of the first pass lies on it.
+    from hardware.sim.randomised import world_scene
+    from perception.segmentation import segmenter
+
+    spec, variation = world_scene("randomised", "stacked", 6008)
+    with sim.SimWorkcell(scene=spec, seed=6008, variation=variation) as cell:
+        frame, ids = cell.robot.camera.capture(), cell.segmentation()
+        tape = next(o.id for o in cell.objects if o.category == "tape")
+    truth = ids == tape
+    scale = Segmenter().params.scale
+    ring = cv2.distanceTransform(np.pad(truth[::scale, ::scale], 1).astype(np.uint8), cv2.DIST_L2, 3)
+    assert ring.max() < segmenter.MIN_OBJECT_RADIUS
+    masks = [m.mask for m in Segmenter().objects(frame)]
+    taken = max(masks, key=lambda m: iou(m, truth))
+    assert iou(taken, truth) >= 0.8
+    others = np.any([m for m in masks if m is not taken], axis=0)
+    assert np.count_nonzero(taken & others) <= 0.1 * np.count_nonzero(taken)
+    monkeypatch.setattr(segmenter, "MIN_THIN_OBJECT_AREA", truth.size)  # the first pass alone
+    assert max(iou(m.mask, truth) for m in Segmenter().objects(frame)) < 0.5

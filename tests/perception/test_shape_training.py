@@ -123,3 +123,16 @@ def test_train_shapes_without_work_or_data_says_so(tmp_path):
     assert nothing.returncode == 2 and "nothing to do" in nothing.stderr and len(nothing.stderr.splitlines()) == 1
     empty = executive("--data", str(tmp_path), "--out", str(tmp_path / "w.pt"))
     assert empty.returncode == 2 and "no crops" in empty.stderr and len(empty.stderr.splitlines()) == 1
+
+
+def test_rendered_crops_hold_each_scenes_category_and_other_shapes(tmp_path):
+    pytest.importorskip("hardware.sim")
+    from perception.training.shape_training import load_crops, render_crops
+
+    render_crops(tmp_path, 3, seed=3, log=lambda _: None)  # a single, a cluttered and a stacked scene
+    crops, labels, seeds, _ = load_crops([tmp_path])
+    assert crops.shape[1:] == (2, 64, 64) and len(crops) == len(labels) == len(seeds)
+    for i, scene_seed in enumerate(sorted(set(seeds))):
+        category = scene_of(i, 3)[2]
+        assert CLASSES.index(category) in labels[seeds == scene_seed], category
+    assert set(labels) <= set(range(len(CLASSES))) and CLASSES.index(OTHER) in labels
