@@ -115,7 +115,7 @@ def neck_pieces(mask: np.ndarray) -> list[np.ndarray]:
 
 def joined_and_cut(masks: list[TargetMask]) -> tuple[list[TargetMask], list[TargetMask]]:
     """The search's other candidates beside ``masks``: every two that touch, as one (rated as the worse of
-    the two), and each one's neck pieces (rated as the mask)."""
+    the two), and each one's neck pieces (rated as the mask they come from)."""
     pairs = [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
              for a, b in touching_pairs([m.mask for m in masks])]
     return pairs, [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]

@@ -5,10 +5,11 @@ Scene i is scene type ``SCENES[i % 3]`` holding category ``CATEGORIES[i % 10]``,
 camera) for three scenes in four and in the plain world for the fourth, seen by the noisy sensor the
 executive sees. Every scene gives two kinds of crops (``perception.shape.shape_crop``):
 
-- the masks category mode will classify: the segmenter's objects (``Segmenter.objects``), every two of
-  them that touch as one, and their pieces at a neck (``perception.category``); a mask that covers one
-  category object's visible pixels with IoU > ``MATCH_IOU`` is that category, any other (a random shape,
-  two objects in one mask, a piece of one) is ``OTHER``;
+- the segmenter's objects (``Segmenter.objects``), the masks category mode will classify: a mask that
+  covers one category object's visible pixels with IoU > ``MATCH_IOU`` is that category, any other
+  (a random shape, two objects in one mask, a piece of one) is ``OTHER``. (The search's pairs and neck
+  pieces are left out: with their crops added the classifier found fewer targets on the tuning seeds,
+  docs/results.md, "Thin rings and necks".)
 - every object's own visible pixels from the renderer (category or ``OTHER``), the masks a perfect
   segmenter would give.
 
@@ -29,7 +30,6 @@ import numpy as np
 import torch
 from torch import nn
 
-from perception.category import joined_and_cut
 from perception.detector import CATEGORIES
 from perception.training.detector_data import render_seeded
 from perception.shape import CLASSES, OTHER, ShapeNet, save_weights, shape_crop
@@ -75,9 +75,7 @@ def render_crops(folder: str | Path, n_scenes: int, seed: int = 9, shard: tuple[
             frame, segmentation, objects, _ = render_seeded(SimWorkcell, scene, scene_seed, category, world, depth_noise=True)
         except SceneError:
             continue
-        found = segmenter.objects(frame)
-        pairs, pieces = joined_and_cut(found)
-        found = [m.mask for m in found + pairs + pieces]
+        found = [m.mask for m in segmenter.objects(frame)]
         visible = [(segmentation == o.id, o.category) for o in objects]
         rendered = [(mask, CLASSES.index(c if c in CATEGORIES else OTHER)) for mask, c in visible if mask.sum() >= MIN_PIXELS]
         for mask, label in list(zip(found, label_masks(found, segmentation, objects))) + rendered:
