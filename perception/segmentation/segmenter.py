@@ -87,7 +87,7 @@ class Segmenter:
                 break
             if (mask := take(i, j)) is not None:
                 masks.append(mask)
-        count, pieces, stats, _ = cv2.connectedComponentsWithStats(left, connectivity=8)
+        _, pieces, stats, _ = cv2.connectedComponentsWithStats(left, connectivity=8)
         for k in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= MIN_THIN_OBJECT_AREA) + 1:
             piece = (pieces == k) & (left > 0)  # what an earlier thin object took is no longer left
             if np.count_nonzero(piece) < MIN_THIN_OBJECT_AREA:
