@@ -86,7 +86,8 @@ def neck_pieces(mask: np.ndarray) -> list[np.ndarray]:
     The mask is eroded, a pixel of distance from its edge at a time, until its core falls apart into two or
     more lobes of ``MIN_NECK_CORE_PX``; every pixel of the mask goes to the nearest lobe.
     """
-    if np.count_nonzero(mask) < MIN_SPLIT_AREA_PX:
+    area = np.count_nonzero(mask)
+    if area < MIN_SPLIT_AREA_PX:
         return []
     u, v, width, height = bounding_box(mask)
     window = np.pad(np.asarray(mask[v:v + height, u:u + width], dtype=np.uint8), 1)
@@ -107,18 +108,10 @@ def neck_pieces(mask: np.ndarray) -> list[np.ndarray]:
         for k in lobes:
             piece = np.zeros_like(mask, dtype=bool)
             piece[v:v + height, u:u + width] = owner == k
-            if np.count_nonzero(piece) >= MIN_PIECE_SHARE * np.count_nonzero(mask):
+            if np.count_nonzero(piece) >= MIN_PIECE_SHARE * area:
                 pieces.append(piece)
         return pieces if len(pieces) >= 2 else []
     return []
-
-
-def joined_and_cut(masks: list[TargetMask]) -> tuple[list[TargetMask], list[TargetMask]]:
-    """The search's other candidates beside ``masks``: every two that touch, as one (rated as the worse of
-    the two), and each one's neck pieces (rated as the mask they come from)."""
-    pairs = [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
-             for a, b in touching_pairs([m.mask for m in masks])]
-    return pairs, [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]
 
 
 def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, objects: Callable,
@@ -147,7 +140,9 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
             return CategoryTarget(mask, found, "detector")
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"
     masks = objects(frame)
-    pairs, pieces = joined_and_cut(masks)
+    pairs = [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
+             for a, b in touching_pairs([m.mask for m in masks])]
+    pieces = [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]
     candidates = masks + pairs + pieces
     if candidates:
         probabilities = shapes.probabilities(frame, [m.mask for m in candidates])

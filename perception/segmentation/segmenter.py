@@ -89,11 +89,14 @@ class Segmenter:
                 masks.append(mask)
         _, pieces, stats, _ = cv2.connectedComponentsWithStats(left, connectivity=8)
         for k in np.flatnonzero(stats[1:, cv2.CC_STAT_AREA] >= MIN_THIN_OBJECT_AREA) + 1:
-            piece = (pieces == k) & (left > 0)  # what an earlier thin object took is no longer left
+            u, v, width, height = stats[k, :4]
+            rows, cols = slice(v, v + height), slice(u, u + width)
+            piece = (pieces[rows, cols] == k) & (left[rows, cols] > 0)  # an earlier thin object may have taken some
             if np.count_nonzero(piece) < MIN_THIN_OBJECT_AREA:
                 continue
             inside = cv2.distanceTransform(np.pad(piece, 1).astype(np.uint8), cv2.DIST_L2, 3)[1:-1, 1:-1]
-            mask = take(*np.unravel_index(int(np.argmax(inside)), inside.shape))
+            i, j = np.unravel_index(int(np.argmax(inside)), inside.shape)
+            mask = take(v + i, u + j)
             # A seed on an object's left-over outline finds that object again.
             if mask is not None and all(np.count_nonzero(mask.mask & m.mask) < 0.5 * np.count_nonzero(mask.mask) for m in masks):
                 masks.append(mask)
