@@ -50,7 +50,8 @@ MIN_SPLIT_AREA_PX = 300  # two objects of at least 150 visible pixels each
 @dataclass(frozen=True)
 class CategoryTarget:
     """The mask of the named object, the detection that names it (the detector's, or the mask's box with the
-    classifier's probability) and which of the two found it: "detector" or "shape"."""
+    classifier's probability) and what found it: "detector", "shape", or "followed" (a retry's search for the
+    object seen before, ``executive.behaviours.select_target``)."""
 
     mask: TargetMask
     detection: Detection

@@ -180,13 +180,13 @@
       <input_port name="frame" type="RGBDFrame"></input_port>
       <input_port name="maps" type="GraspMaps"></input_port>
       <input_port name="failed_grasps" type="tuple">Grasp2D that failed in this cycle: tried last</input_port>
-      <input_port name="seen_before" type="TargetSighting">where a clicked target was last seen</input_port>
+      <input_port name="seen_before" type="TargetSighting">where the target was last seen</input_port>
       <input_port name="k" type="int" default="5">grasp candidates to keep</input_port>
-      <input_port name="search_radius_m" type="float" default="0.25">on a retry, how far from its last place a clicked target is looked for</input_port>
+      <input_port name="search_radius_m" type="float" default="0.25">on a retry, how far from its last place the target is looked for</input_port>
       <output_port name="mask" type="TargetMask"></output_port>
       <output_port name="candidates" type="list">Grasp2D candidates inside the mask, best first</output_port>
       <output_port name="candidate_index" type="int">the candidate being tried</output_port>
-      <output_port name="seen" type="TargetSighting">where the clicked target is seen now</output_port>
+      <output_port name="seen" type="TargetSighting">where the target is seen now</output_port>
       <output_port name="reason" type="str">the reason code of this leaf's last failure, for the recovery nodes</output_port>
     </Action>
     <Action ID="UntilCancelled">

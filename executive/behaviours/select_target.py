@@ -17,7 +17,8 @@ from perception.errors import PerceptionError, PerceptionReason
 from perception.lift import pixels_for_distance
 from perception.pixels import mask_pixels
 from perception.preprocess import CropTransform
-from perception.category import find_target
+from perception.category import CategoryTarget, find_target, mask_box
+from perception.detector import Detection
 from perception.segmentation import PointPrompt
 from perception.selection import select_grasps, tried_last
 from perception.types import GraspMaps, TargetMask, TargetSighting
@@ -39,6 +40,13 @@ def search_points(centre: tuple[float, float], radius_px: float, width: int, hei
                 yield u, v
 
 
+def looks_like(frame: RGBDFrame, mask: TargetMask, last_seen: TargetMask, last_colour: np.ndarray) -> bool:
+    """``mask`` holds the object last seen as ``last_seen``, of ``last_colour``."""
+    # A sliver of it (a leg beside something that hides the rest) gives no grasp worth a try.
+    return (mask.mask.sum() >= MIN_FOLLOWED_AREA * last_seen.mask.sum()
+            and same_colour(colour_signature(frame, mask.mask), last_colour))
+
+
 class SelectTarget(StageBehaviour):
     """Outputs the target mask, up to ``k`` grasp candidates inside it (best first) and candidate index 0.
 
@@ -48,14 +56,16 @@ class SelectTarget(StageBehaviour):
     table), ``target_not_found`` (category not detected), or
     ``no_grasp_in_mask`` (the network proposes nothing inside the mask).
 
-    A click names a pixel, but a retried attempt must follow the object the
-    user pointed at, which a failed grasp may have dropped elsewhere: when the
-    click misses, or lands on an object of other colours (the one the target
-    lay on), the target is looked for around where it was last seen (the
-    previous mask's centroid, within ``search_radius_m``), nearest first, as
-    the object of the colours it had (``seen_before``, which this leaf writes
-    as ``seen``); when it is not there the cycle ends with
-    ``no_object_at_point`` rather than grasp another object.
+    A retried attempt must follow the object the user pointed at, which a
+    failed grasp may have dropped elsewhere or tipped over: when a click
+    misses, or lands on an object of other colours (the one the target lay
+    on), or a category is not found again, the target is looked for around
+    where it was last seen (the previous mask's centroid, within
+    ``search_radius_m``), nearest first, as the object of the colours it had
+    (``seen_before``, which this leaf writes as ``seen``); when it is not
+    there the cycle ends (``no_object_at_point``, ``target_not_found``) rather
+    than grasp another object. A category is looked for by its shape first:
+    the shape, not a remembered colour, is what the user named.
     """
 
     STAGE = "select_target"
@@ -64,10 +74,10 @@ class SelectTarget(StageBehaviour):
         "frame": PortInformation(RGBDFrame),
         "maps": PortInformation(GraspMaps),
         "failed_grasps": PortInformation(tuple, description="Grasp2D that failed in this cycle: tried last"),
-        "seen_before": PortInformation(TargetSighting, description="where a clicked target was last seen"),
+        "seen_before": PortInformation(TargetSighting, description="where the target was last seen"),
         "k": NumberPort(int, description="grasp candidates to keep", default_value=5, low=1, high=50),
         "search_radius_m": NumberPort(
-            float, description="on a retry, how far from its last place a clicked target is looked for", default_value=0.25,
+            float, description="on a retry, how far from its last place the target is looked for", default_value=0.25,
             low=0.0, high=1.0,
         ),
     }
@@ -75,7 +85,7 @@ class SelectTarget(StageBehaviour):
         "mask": PortInformation(TargetMask),
         "candidates": PortInformation(list, description="Grasp2D candidates inside the mask, best first"),
         "candidate_index": PortInformation(int, description="the candidate being tried"),
-        "seen": PortInformation(TargetSighting, description="where the clicked target is seen now"),
+        "seen": PortInformation(TargetSighting, description="where the target is seen now"),
     }
 
     def initialise(self) -> None:
@@ -92,16 +102,13 @@ class SelectTarget(StageBehaviour):
             mask = self._clicked_target(instruction, frame, last_seen, last_colour)
             detection = None
         else:
-            target = find_target(frame, instruction.category, self.stack.detector, self.stack.segment,
-                                 self.stack.segment_objects, self.stack.shapes)
+            target = self._category_target(instruction, frame, last_seen, last_colour)
             mask, found = target.mask, target.detection
             detection = {"box": found.box, "category": found.category, "confidence": found.confidence, "found_by": target.found_by}
         candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
-        # Only a retried click needs to recognise its object; a category is detected again.
-        follow = instruction.op == "click" and mask.mask.any()
         # The outline and the box go into the stage's end event, for the console's overlay.
         shown = {"outline": mask_outline(mask.mask), "detection": detection}
-        sighting = TargetSighting(mask, colour_signature(frame, mask.mask)) if follow else TargetSighting()
+        sighting = TargetSighting(mask, colour_signature(frame, mask.mask)) if mask.mask.any() else TargetSighting()
         return mask, sighting, candidates, shown
 
     def _maps_covering(self, frame: RGBDFrame, maps: GraspMaps, mask: TargetMask) -> GraspMaps:
@@ -122,11 +129,6 @@ class SelectTarget(StageBehaviour):
                         last_colour: np.ndarray | None) -> TargetMask:
         """The object under the click; on a retry (``last_seen``), the object of ``last_colour`` nearest to
         where it was last seen."""
-        def is_target(mask: TargetMask) -> bool:
-            # A sliver of it (a leg beside something that hides the rest) gives no grasp worth a try.
-            return (mask.mask.sum() >= MIN_FOLLOWED_AREA * last_seen.mask.sum()
-                    and same_colour(colour_signature(frame, mask.mask), last_colour))
-
         u, v = instruction.u, instruction.v
         try:
             mask = self.stack.segment(frame, PointPrompt(u, v))
@@ -135,11 +137,31 @@ class SelectTarget(StageBehaviour):
                 raise
             missed, rejected = exc, np.zeros(last_seen.mask.shape, dtype=bool)
         else:
-            if last_seen is None or last_colour is None or is_target(mask):
+            if last_seen is None or last_colour is None or looks_like(frame, mask, last_seen, last_colour):
                 return mask
             missed = PerceptionError(PerceptionReason.NO_OBJECT_AT_POINT, f"the object at ({u}, {v}) is not the one clicked before, "
                                                            "which has moved out of reach of the search: click it again")
             rejected = mask.mask.copy()
+        return self._followed_target(frame, last_seen, last_colour, rejected, missed)
+
+    def _category_target(self, instruction: Instruction, frame: RGBDFrame, last_seen: TargetMask | None,
+                         last_colour: np.ndarray | None) -> CategoryTarget:
+        """The object of the category's shape; on a retry where none is found, the object of ``last_colour``
+        nearest to where the target was last seen."""
+        try:
+            return find_target(frame, instruction.category, self.stack.detector, self.stack.segment,
+                               self.stack.segment_objects, self.stack.shapes)
+        except PerceptionError as exc:
+            if exc.reason != PerceptionReason.TARGET_NOT_FOUND or last_seen is None or last_colour is None:
+                raise
+            missed = exc
+        mask = self._followed_target(frame, last_seen, last_colour, np.zeros(last_seen.mask.shape, dtype=bool), missed)
+        return CategoryTarget(mask, Detection(mask_box(mask.mask), instruction.category, 0.0), "followed")
+
+    def _followed_target(self, frame: RGBDFrame, last_seen: TargetMask, last_colour: np.ndarray, rejected: np.ndarray,
+                         missed: PerceptionError) -> TargetMask:
+        """The object of ``last_colour``, not in ``rejected``, nearest to where ``last_seen`` was; else ``missed``
+        is raised."""
         vs, us = np.nonzero(last_seen.mask)
         centre = (float(us.mean()), float(vs.mean()))
         radius_px = pixels_for_distance(frame, centre, self.get_input("search_radius_m"), last_seen)
@@ -155,7 +177,7 @@ class SelectTarget(StageBehaviour):
                 if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT:
                     raise
                 continue
-            if is_target(mask):
+            if looks_like(frame, mask, last_seen, last_colour):
                 return mask
             worth_trying &= ~mask.mask
         raise missed

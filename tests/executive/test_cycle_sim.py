@@ -344,6 +344,54 @@ def test_a_retry_does_not_grasp_what_lay_under_an_object_that_is_gone(make_harne
     assert np.linalg.norm(h.sim.object_pose(box)[:3, 3] - box_start) < 0.01
 
 
+class BlindAfterDrop:
+    """Wraps the stack's category search (detector and objects) so that it finds nothing once ``gripper`` has
+    dropped its object: a dropped toy may lie on its side, in a shape the classifier does not read."""
+
+    def __init__(self, stack, gripper):
+        self.gripper = gripper
+        find, objects = stack.detector.find, stack.segment_objects
+        stack.detector.find = lambda frame, name: self._blind() or find(frame, name)
+        stack.segment_objects = lambda frame: [] if self.gripper.dropped else objects(frame)
+
+    def _blind(self):
+        if self.gripper.dropped:
+            from perception.errors import PerceptionError, PerceptionReason
+
+            raise PerceptionError(PerceptionReason.TARGET_NOT_FOUND, "injected: nothing of the category in view")
+
+
+class DroppingGripperOnce(DroppingGripper):
+    dropped = False
+
+    def open(self, width=None):
+        self.dropped = self.dropped or self.reported
+        super().open(width)
+
+
+@pytest.mark.parametrize("dropped_m, followed", [(0.09, True), (0.30, False)], ids=["beside", "gone"])
+def test_a_category_retry_follows_the_object_it_found_when_its_shape_is_not_found_again(make_harness, dropped_m, followed):
+    def wrap(stack):
+        stack.robot.gripper = DroppingGripperOnce(stack.robot.gripper, stack.sim, (0.0, -dropped_m))
+        BlindAfterDrop(stack, stack.robot.gripper)
+
+    h = make_harness(scene=stacked_horse(), seed=STACKED_HORSE, wrap=wrap)
+    horse = h.sim.objects[h.sim.scene.target]
+    h.send("grasp horse")
+    result = h.until_result(1, max_ticks=8000)
+
+    assert h.stack.robot.gripper.dropped
+    chosen = h.of("stage", stage="SelectTarget", status="success")
+    if followed:
+        assert result["success"] and result["attempts"] == 2, result
+        assert [e["target"]["detection"]["found_by"] for e in chosen][1] == "followed"
+        drop_zone = np.asarray(load_description().config["workcell"]["drop_zone"][:2])
+        assert np.linalg.norm(h.sim.object_pose(horse)[:2, 3] - drop_zone) < 0.1
+    else:
+        assert not result["success"] and result["reason"] == "target_not_found", result
+        assert len(chosen) == 1 and finished_stages(h, 1).count("Pick") == 1
+
+
 class LateCamera:
     """The real camera, but it gives no frame until ``silent_s`` robot seconds after the first capture call."""
 
