@@ -18,8 +18,12 @@
   thinner than that, a plate, is no neighbour), the opening is narrowed in
   ``narrowing_step`` steps, down to the object's extent along the axis plus
   ``finger_clearance`` on each side, until the neighbour is out of the sweep;
-  when none clears it, the grasp is refused with reason ``fingers_blocked``,
-  so the tree tries another grasp.
+  when none clears it, the grasp turns about its centre, the least turn
+  first, in ``turn_step`` steps (15 degrees) up to a quarter turn, to the
+  first axis along which some opening clears both fingers (a small object
+  among taller ones is often free on another side); when none does, the
+  grasp is refused with reason ``fingers_blocked``, so the tree tries
+  another grasp. The pose's ``image_grasp`` is then the turned grasp.
 - The whole-box grasp, for an open box or tray and for a plate: when the
   mask's outline fills its minimum-area rectangle (``box_fill``; a disc
   fills pi/4), its narrow side fits the opening, and the object is either
@@ -78,6 +82,7 @@ class LiftParams:
     min_finger_depth: float = 0.01  # m below the object's top the fingers must reach to grip it
     finger_clearance: float = 0.008  # m left between a finger and the object when the opening is narrowed
     narrowing_step: float = 0.005  # m the opening shrinks per try when a finger would land on a neighbour
+    turn_step: float = math.pi / 12  # rad a blocked grasp turns per try about its centre, up to a quarter turn
     box_fill: float = 0.9  # of its min-area rectangle an outline must fill to be a box (a disc fills pi/4)
     plate_height: float = 0.02  # m: lower than this, an object is gripped by its top few mm (a plate)
     rim_percentile: float = 95.0  # of the mask's heights: an open box's wall tops, robust to depth noise
@@ -372,18 +377,36 @@ def lift_grasp(grasp: Grasp2D, frame: RGBDFrame, mask: TargetMask | np.ndarray |
     if box is not None:
         box_grasp, rim = box
         try:
-            return _pose(box_grasp, frame, m, centre_depth(frame, box_grasp.center, m, params), rim, max_opening, params)
+            return _pose(box_grasp, frame, m, centre_depth(frame, box_grasp.center, m, params), rim, max_opening, params,
+                         turn=False)
         except PerceptionError as exc:
             if exc.reason != PerceptionReason.FINGERS_BLOCKED:
                 raise
             # A neighbour stands where the whole-box grasp's fingers go: the grasp as given may pass beside it.
-    return _pose(grasp, frame, m, z_cam, None, max_opening, params)
+    return _pose(grasp, frame, m, z_cam, None, max_opening, params, turn=True)
+
+
+def _turned_clear(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, max_opening_px: float, z_cam: float,
+                  ceiling: float, params: LiftParams) -> Grasp2D | None:
+    """``grasp`` turned about its centre, the least turn first in ``turn_step`` steps up to a quarter turn, at
+    the first angle where some opening (``_clear_opening``) lands both fingers clear of neighbours; else None."""
+    steps = int(round(math.pi / 2 / params.turn_step))
+    for k in range(1, steps + 1):
+        for sign in ((1,) if k == steps else (1, -1)):  # a quarter turn either way is the same grasp
+            angle = math.remainder(grasp.angle + sign * k * params.turn_step, math.pi)
+            angle = angle + math.pi if angle <= -math.pi / 2 else angle
+            turned = Grasp2D(grasp.center, angle, max_opening_px, grasp.quality)
+            clear = _clear_opening(frame, mask, turned, max_opening_px, z_cam, ceiling, params)
+            if clear is not None:
+                return Grasp2D(grasp.center, angle, clear[0], grasp.quality)
+    return None
 
 
 def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, z_cam: float, top_z: float | None,
-          max_opening: float, params: LiftParams) -> GraspPose:
+          max_opening: float, params: LiftParams, turn: bool) -> GraspPose:
     """``lift_grasp`` for one grasp whose centre is ``z_cam`` (m) from the camera; ``top_z`` (base z) replaces
-    the depth at the centre as the object's top."""
+    the depth at the centre as the object's top. With ``turn``, a grasp whose fingers no opening clears is
+    turned (``_turned_clear``) before it is refused."""
     u, v = grasp.center
     top = back_project(frame, u, v, z_cam)
     if top_z is not None:
@@ -413,6 +436,9 @@ def _pose(grasp: Grasp2D, frame: RGBDFrame, m: np.ndarray | None, z_cam: float, 
     if floor is not None and floor > ceiling and not _thin_on_support(frame, m, floor, params):
         narrowed = _clear_opening(frame, m, grasp, opening_px, z_cam, ceiling, params)
         if narrowed is None:
+            turned = _turned_clear(frame, m, grasp, max_opening * px_per_m, z_cam, ceiling, params) if turn else None
+            if turned is not None:
+                return _pose(turned, frame, m, z_cam, top_z, max_opening, params, turn=False)
             raise PerceptionError(PerceptionReason.FINGERS_BLOCKED, f"a finger would land on something {100 * floor:.1f} cm high beside "
                                                      f"the object (its top: {100 * float(top[2]):.1f} cm): try another grasp")
         opening_px, floor = narrowed

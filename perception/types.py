@@ -62,8 +62,9 @@ class GraspPose:
     target_center: base-frame position of the target's centre (its mask's
     centroid), None without a mask; the place step puts this point, not the
     tool, over the drop zone, so a long object grasped at one end still lands in it.
-    image_grasp: the image grasp this pose was lifted from; the lift's whole-box grasp
-    when it replaced the one it was given (perception.lift), None when not known.
+    image_grasp: the image grasp this pose was lifted from; the lift's whole-box grasp, or the
+    grasp turned clear of a neighbour, when it replaced the one it was given (perception.lift),
+    None when not known.
     """
 
     T_base_grasp: np.ndarray
@@ -82,6 +83,6 @@ class GraspPose:
 
 
 def executed_grasp(grasp: Grasp2D, pose: GraspPose | None) -> Grasp2D:
-    """The image grasp the robot executes for ``grasp`` lifted to ``pose``: the lift's whole-box grasp when it
-    replaced ``grasp`` (``pose.image_grasp``), else ``grasp``."""
+    """The image grasp the robot executes for ``grasp`` lifted to ``pose``: the lift's whole-box or turned grasp
+    when it replaced ``grasp`` (``pose.image_grasp``), else ``grasp``."""
     return pose.image_grasp if pose is not None and pose.image_grasp is not None else grasp

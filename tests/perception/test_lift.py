@@ -117,19 +117,26 @@ def test_an_object_lying_on_another_is_grasped_above_the_lower_one_and_placed_by
     np.testing.assert_allclose(pose.target_center[:2], [(lo_top[0] + hi_top[0]) / 2, (lo_top[1] + hi_top[1]) / 2], atol=0.02)
 
 
-def test_a_grasp_whose_finger_would_land_on_a_taller_neighbour_is_refused():
-    """Cluttered scene: a flat turtle with a 9 cm horse beside it; a wide grasp along it puts a finger on the horse."""
+def test_a_grasp_whose_finger_would_land_on_a_taller_neighbour_turns_until_both_fingers_land_clear():
+    """Cluttered scene: a flat turtle with a 9 cm horse beside it; a wide grasp along it puts a finger on the
+    horse at every opening; turned about its centre, the fingers reach down beside the turtle."""
     from hardware.sim import SimWorkcell, build_scene_spec
 
     with SimWorkcell(build_scene_spec("cluttered", 102003, category="turtle"), seed=102003) as cell:
         frame = cell.robot.camera.capture()
         turtle = next(o for o in cell.objects if o.category == "turtle")
         mask = cell.segmentation() == turtle.id
+        blocked = Grasp2D((430.0, 227.0), math.radians(10), 70.0, 0.9)
         with pytest.raises(PerceptionError) as info:
-            lift_grasp(Grasp2D((430.0, 227.0), math.radians(10), 70.0, 0.9), frame, mask)
+            lift_grasp(blocked, frame, mask, params=LiftParams(turn_step=math.pi))  # no turn
+        turned = lift_grasp(blocked, frame, mask)
         narrow = lift_grasp(Grasp2D((436.0, 215.0), math.radians(10), 49.0, 0.9), frame, mask)
     assert info.value.reason == "fingers_blocked"
-    assert narrow.position[2] < 0.03  # below the turtle's 3.2 cm top
+    assert turned.image_grasp.center == blocked.center
+    assert math.radians(14) < abs(math.remainder(turned.image_grasp.angle - blocked.angle, math.pi)) <= math.pi / 2
+    assert turned.position[2] < 0.03  # below the turtle's 3.2 cm top
+    assert narrow.position[2] < 0.03
+    assert narrow.image_grasp.angle == pytest.approx(math.radians(10))  # a narrower opening clears it: not turned
 
 
 def with_tall_patch(frame, centre_xy, half_size: float, height: float):
@@ -148,9 +155,10 @@ def with_tall_patch(frame, centre_xy, half_size: float, height: float):
 
 
 @pytest.mark.parametrize("gap, narrowed", [(0.04, True), (0.02, False)])
-def test_a_neighbour_within_the_opening_narrows_it_or_refuses_the_grasp(scene, gap, narrowed):
+def test_a_neighbour_within_the_opening_narrows_it_or_turns_the_grasp(scene, gap, narrowed):
     """A 9 cm block beside the 3.5 cm wide box: a 9 cm opening would put a finger on it. Beyond the
-    narrowest opening (box plus clearance) the grasp closes in; right beside the box it is refused."""
+    narrowest opening (box plus clearance) the grasp closes in; right beside the box it turns about its
+    centre, towards the box's long side, until both fingers land clear (refused where it may not turn)."""
     frame, box = scene
     closing_yaw = 0.5 + math.pi / 2 - math.pi
     direction = np.array([math.cos(closing_yaw), math.sin(closing_yaw)])
@@ -164,14 +172,19 @@ def test_a_neighbour_within_the_opening_narrows_it_or_refuses_the_grasp(scene, g
         assert 0.035 + 2 * 0.008 - 0.003 <= pose.opening <= 0.075
         assert pose.position[2] == pytest.approx(0.025, abs=0.004)
     else:
+        pose = lift_grasp(grasp, block, box)
+        turn = abs(math.remainder(pose.image_grasp.angle - grasp.angle, math.pi))
+        assert math.radians(14) < turn <= math.pi / 2
+        assert pose.position[2] == pytest.approx(0.025, abs=0.004)  # half-way down the box: the fingers reach it
         with pytest.raises(PerceptionError) as info:
-            lift_grasp(grasp, block, box)
+            lift_grasp(grasp, block, box, params=LiftParams(turn_step=math.pi))  # no turn
         assert info.value.reason == "fingers_blocked"
 
 
 def test_a_plate_thinner_than_the_finger_depth_is_gripped_just_above_the_table_unless_a_neighbour_blocks_it():
     """A 1 cm plate: the table under the fingers is less than min_finger_depth below its top, but it is the
-    plate's own support, so the fingers close at min_clearance; a 9 cm block beside it still refuses the grasp."""
+    plate's own support, so the fingers close at min_clearance; a 9 cm block beside it still refuses the grasp,
+    at every turn (the table beside the plate is never min_finger_depth below its top)."""
     frame, plate = synthetic_box_scene(0, size=(0.09, 0.06, 0.01), yaw=0.0, centre_xy=CENTRE_XY)
     top = (*CENTRE_XY, 0.01)
     u, v, z_cam = project(frame, top)
