@@ -50,7 +50,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -393,12 +393,11 @@ def _turned_clear(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, max_openin
     steps = int(round(math.pi / 2 / params.turn_step))
     for k in range(1, steps + 1):
         for sign in ((1,) if k == steps else (1, -1)):  # a quarter turn either way is the same grasp
-            angle = math.remainder(grasp.angle + sign * k * params.turn_step, math.pi)
-            angle = angle + math.pi if angle <= -math.pi / 2 else angle
-            turned = Grasp2D(grasp.center, angle, max_opening_px, grasp.quality)
+            angle = math.remainder(grasp.angle + sign * k * params.turn_step, math.pi)  # into (-pi/2, pi/2]:
+            turned = replace(grasp, angle=angle + math.pi if angle <= -math.pi / 2 else angle, width=max_opening_px)
             clear = _clear_opening(frame, mask, turned, max_opening_px, z_cam, ceiling, params)
             if clear is not None:
-                return Grasp2D(grasp.center, angle, clear[0], grasp.quality)
+                return replace(turned, width=clear[0])
     return None
 
 

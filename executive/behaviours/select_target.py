@@ -135,7 +135,7 @@ class SelectTarget(StageBehaviour):
         except PerceptionError as exc:
             if exc.reason != PerceptionReason.NO_OBJECT_AT_POINT or last_seen is None or last_colour is None:
                 raise
-            missed, rejected = exc, np.zeros(last_seen.mask.shape, dtype=bool)
+            missed, rejected = exc, None
         else:
             if last_seen is None or last_colour is None or looks_like(frame, mask, last_seen, last_colour):
                 return mask
@@ -155,19 +155,21 @@ class SelectTarget(StageBehaviour):
             if exc.reason != PerceptionReason.TARGET_NOT_FOUND or last_seen is None or last_colour is None:
                 raise
             missed = exc
-        mask = self._followed_target(frame, last_seen, last_colour, np.zeros(last_seen.mask.shape, dtype=bool), missed)
+        mask = self._followed_target(frame, last_seen, last_colour, None, missed)
         return CategoryTarget(mask, Detection(mask_box(mask.mask), instruction.category, 0.0), "followed")
 
-    def _followed_target(self, frame: RGBDFrame, last_seen: TargetMask, last_colour: np.ndarray, rejected: np.ndarray,
-                         missed: PerceptionError) -> TargetMask:
-        """The object of ``last_colour``, not in ``rejected``, nearest to where ``last_seen`` was; else ``missed``
-        is raised."""
+    def _followed_target(self, frame: RGBDFrame, last_seen: TargetMask, last_colour: np.ndarray,
+                         rejected: np.ndarray | None, missed: PerceptionError) -> TargetMask:
+        """The object of ``last_colour``, not in ``rejected`` (an object already refused, if any), nearest to where
+        ``last_seen`` was; else ``missed`` is raised."""
         vs, us = np.nonzero(last_seen.mask)
         centre = (float(us.mean()), float(vs.mean()))
         radius_px = pixels_for_distance(frame, centre, self.get_input("search_radius_m"), last_seen)
         # Segmenting costs milliseconds a point: only pixels of the target's colours, and not of an object
         # already segmented and refused, are worth a try.
-        worth_trying = colour_match(frame, last_colour) & ~rejected
+        worth_trying = colour_match(frame, last_colour)
+        if rejected is not None:
+            worth_trying &= ~rejected
         for su, sv in search_points(centre, radius_px, frame.width, frame.height):
             if not worth_trying[sv, su]:
                 continue
