@@ -269,11 +269,12 @@ def _unjudged(spec, reason, instruction, detection_correct=None) -> TrialResult:
 
 def _detection_correct(stack, sim, candidates) -> bool:
     """Category mode's target (``perception.category.find_target``) has a box that overlaps (IoU >= 0.5) the
-    ground-truth box of such an object."""
+    ground-truth box of such an object. It judges the frame the cycle's first capture then sees (``peek``), so a
+    category trial's frames are those of the click trial of the same scene until the two cycles differ."""
     from perception.category import find_target, mask_box
     from perception.errors import PerceptionError
 
-    frame = sim.robot.camera.capture()
+    frame = sim.robot.camera.peek()
     try:
         target = find_target(frame, candidates[0].category, stack.detector, stack.segment, stack.segment_objects, stack.shapes)
     except PerceptionError:

@@ -82,6 +82,15 @@ class SimCamera:
         noisy[holes | (depth <= 0.0)] = 0.0
         return noisy.astype(np.float32)
 
+    def peek(self) -> RGBDFrame:
+        """The frame the next ``capture`` returns, noise included, without drawing that noise: an evaluation
+        judges what the camera sees without changing the frames the robot's cycle then captures."""
+        state = self._rng.bit_generator.state
+        try:
+            return self.capture()
+        finally:
+            self._rng.bit_generator.state = state
+
     def capture(self) -> RGBDFrame:
         rgb, depth, _ = self.render()
         if self.noise:

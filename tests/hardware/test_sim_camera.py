@@ -86,3 +86,15 @@ def test_a_randomised_world_without_depth_noise_gives_the_renderers_exact_depth(
             exact[noise] = (cell.robot.camera.capture().depth, rendered)
     np.testing.assert_array_equal(exact[False][0], exact[False][1])
     assert (exact[True][0] != exact[True][1]).mean() > 0.01  # the sensor model's faults are there with noise on
+
+
+def test_a_peek_sees_the_next_capture_without_drawing_its_noise():
+    """The evaluation's detection check peeks, so a category trial's cycle sees the frames a click trial sees."""
+    from hardware.sim.randomised import WorldVariation
+
+    with SimWorkcell(scene="single", seed=3, variation=WorldVariation.draw(3)) as cell:
+        camera = cell.robot.camera
+        peeked = camera.peek()
+        first, second = camera.capture(), camera.capture()
+    np.testing.assert_array_equal(peeked.depth, first.depth)
+    assert not np.array_equal(first.depth, second.depth)  # a capture does draw new noise
