@@ -8,8 +8,9 @@ mask is taken when the classifier gives the named category at least ``CONFIRM_PR
 segmented (``Segmenter.objects``) and classified, and the target is, of the objects whose likeliest class
 is the category with at least ``MIN_PROBABILITY``, the likeliest; with none, the category is not in view.
 An object cut in two by another lying across it (a crocodile over a turtle) reads as two shapes of
-nothing: every two masks that touch are asked about as one as well, and that pair is taken only when the
-classifier is sure of it (``MIN_PAIR_PROBABILITY``). Two objects side by side in one mask (a mango against a
+nothing: every two masks that touch are asked about as one as well, and so is every chain of three or more
+masks touching one another (a striped ring the segmenter cut at its stripes); such a union is taken only
+when the classifier is sure of it (``MIN_PAIR_PROBABILITY``). Two objects side by side in one mask (a mango against a
 dinosaur) read as neither: a mask with a neck is also asked about as the pieces the neck divides
 (``neck_pieces``), each taken at ``MIN_PIECE_PROBABILITY``.
 """
@@ -81,6 +82,25 @@ def touching_pairs(masks: list[np.ndarray], gap_px: int = PAIR_GAP_PX) -> list[t
     return pairs
 
 
+def touching_groups(count: int, pairs: list[tuple[int, int]]) -> list[list[int]]:
+    """The masks that touch one another in chains (connected through ``pairs``), as sorted index lists, for the
+    groups of three or more: a ring whose stripes the segmenter cut into pieces."""
+    group_of = list(range(count))
+
+    def root(i: int) -> int:
+        while group_of[i] != i:
+            group_of[i] = group_of[group_of[i]]
+            i = group_of[i]
+        return i
+
+    for a, b in pairs:
+        group_of[root(a)] = root(b)
+    groups: dict[int, list[int]] = {}
+    for i in range(count):
+        groups.setdefault(root(i), []).append(i)
+    return [members for members in groups.values() if len(members) >= 3]
+
+
 def neck_pieces(mask: np.ndarray) -> list[np.ndarray]:
     """The pieces a neck divides ``mask`` into, two or more, each at least ``MIN_PIECE_SHARE`` of it; else [].
 
@@ -141,8 +161,10 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
             return CategoryTarget(mask, found, "detector")
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"
     masks = objects(frame)
-    pairs = [TargetMask(masks[a].mask | masks[b].mask, min(masks[a].score, masks[b].score), masks[a].prompt)
-             for a, b in touching_pairs([m.mask for m in masks])]
+    touching = touching_pairs([m.mask for m in masks])
+    pairs = [TargetMask(np.logical_or.reduce([masks[i].mask for i in group]), min(masks[i].score for i in group),
+                        masks[group[0]].prompt)
+             for group in [list(pair) for pair in touching] + touching_groups(len(masks), touching)]
     pieces = [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]
     candidates = masks + pairs + pieces
     if candidates:

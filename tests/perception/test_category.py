@@ -5,7 +5,7 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.category import MIN_PIECE_SHARE, find_target, neck_pieces, touching_pairs
+from perception.category import MIN_PIECE_SHARE, find_target, neck_pieces, touching_groups, touching_pairs
 from perception.detector import CATEGORIES, Detection, Detector
 from perception.errors import PerceptionError, PerceptionReason
 from perception.segmentation import segment, segment_objects
@@ -117,6 +117,12 @@ def test_masks_touch_within_the_gap_and_not_across_a_wider_one():
     assert touching_pairs([ell, near, far, inside_box], gap_px=6) == [(0, 1), (1, 2)]
 
 
+def test_masks_touching_in_a_chain_of_three_or_more_form_a_group():
+    assert touching_groups(6, [(0, 1), (1, 2), (3, 4)]) == [[0, 1, 2]]
+    assert touching_groups(4, [(0, 1), (2, 3), (1, 2)]) == [[0, 1, 2, 3]]
+    assert touching_groups(3, []) == []
+
+
 class NoBox:
     def find(self, frame, category):
         raise PerceptionError(PerceptionReason.TARGET_NOT_FOUND, f"no {category} detected")
@@ -191,3 +197,22 @@ def test_a_mango_in_one_mask_with_a_dinosaur_is_found_as_its_piece(shapes):
     assert max(iou(m.mask, mango) for m in segment_objects(frame)) < 0.7
     target = find_target(frame, "mango", NoBox(), segment, segment_objects, shapes)
     assert target.found_by == "shape" and iou(target.mask.mask, mango) >= 0.8
+
+
+def test_a_ring_cut_into_pieces_at_its_stripes_is_found_as_their_group(shapes):
+    # A striped tape alone on the table (randomised single scene 7001): the segmenter cut it into eight pieces,
+    # no one of them or pair of them reads as a tape, all of them together do (0.94).
+    frame, ids, objects = render("randomised", "single", 7001, "tape")
+    ring = ids == next(k for k, c in objects if c == "tape")
+    vs, us = np.nonzero(ring)
+    sector = ((np.arctan2(vs - vs.mean(), us - us.mean()) + np.pi) / (2 * np.pi) * 6).astype(int) % 6
+    pieces = [np.zeros_like(ring) for _ in range(6)]
+    for k, piece in enumerate(pieces):
+        piece[vs[sector == k], us[sector == k]] = True
+    target = find_target(frame, "tape", NoBox(), segment, lambda f: [TargetMask(p, 0.9, "point") for p in pieces], shapes)
+    assert target.found_by == "shape" and iou(target.mask.mask, ring) >= 0.95
+    # Only pieces that touch join: with one sector left out the rest is a chain, a ring with a gap; with
+    # every other sector left out, nothing touches and no piece is a tape.
+    with pytest.raises(PerceptionError) as apart:
+        find_target(frame, "tape", NoBox(), segment, lambda f: [TargetMask(p, 0.9, "point") for p in pieces[::2]], shapes)
+    assert apart.value.reason == "target_not_found"
