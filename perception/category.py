@@ -162,15 +162,16 @@ def find_target(frame: RGBDFrame, category: str, detector, segment: Callable, ob
         refused = f"the detector's {name} box holds something of another shape (p = {p:.2f})"
     masks = objects(frame)
     touching = touching_pairs([m.mask for m in masks])
-    pairs = [TargetMask(np.logical_or.reduce([masks[i].mask for i in group]), min(masks[i].score for i in group),
-                        masks[group[0]].prompt)
-             for group in [list(pair) for pair in touching] + touching_groups(len(masks), touching)]
+    # Pairs and longer chains of touching masks, each asked about as one object.
+    unions = [TargetMask(np.logical_or.reduce([masks[i].mask for i in group]), min(masks[i].score for i in group),
+                         masks[group[0]].prompt)
+              for group in [list(pair) for pair in touching] + touching_groups(len(masks), touching)]
     pieces = [TargetMask(piece, m.score, m.prompt) for m in masks for piece in neck_pieces(m.mask)]
-    candidates = masks + pairs + pieces
+    candidates = masks + unions + pieces
     if candidates:
         probabilities = shapes.probabilities(frame, [m.mask for m in candidates])
         column = CLASSES.index(name)
-        needed = np.r_[np.full(len(masks), MIN_PROBABILITY), np.full(len(pairs), MIN_PAIR_PROBABILITY),
+        needed = np.r_[np.full(len(masks), MIN_PROBABILITY), np.full(len(unions), MIN_PAIR_PROBABILITY),
                        np.full(len(pieces), MIN_PIECE_PROBABILITY)]
         p = np.where(probabilities.argmax(axis=1) == column, probabilities[:, column], 0.0)
         p = np.where(p >= needed, p, 0.0)
