@@ -211,8 +211,7 @@ def test_a_ring_cut_into_pieces_at_its_stripes_is_found_as_their_group(shapes):
         piece[vs[sector == k], us[sector == k]] = True
     target = find_target(frame, "tape", NoBox(), segment, lambda f: [TargetMask(p, 0.9, "point") for p in pieces], shapes)
     assert target.found_by == "shape" and iou(target.mask.mask, ring) >= 0.95
-    # Only pieces that touch join: with one sector left out the rest is a chain, a ring with a gap; with
-    # every other sector left out, nothing touches and no piece is a tape.
+    # Only pieces that touch join: with every other sector left out nothing touches, and no piece is a tape.
     with pytest.raises(PerceptionError) as apart:
         find_target(frame, "tape", NoBox(), segment, lambda f: [TargetMask(p, 0.9, "point") for p in pieces[::2]], shapes)
     assert apart.value.reason == "target_not_found"
