@@ -85,7 +85,9 @@ def _watched_trial(spec: evaluation.TrialSpec) -> dict:
 
 
 def _init() -> None:
-    evaluation._init_worker(None, None, "trees/grasp_cycle.xml", "trees/grasp_cycle_no_correction.xml")
+    from executive.tree_loading import TREE_FILE, packaged_tree
+
+    evaluation._init_worker(None, None, TREE_FILE, packaged_tree("grasp_cycle_no_correction.xml"))
 
 
 def main(argv: list[str] | None = None) -> int:
