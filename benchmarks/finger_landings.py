@@ -26,9 +26,6 @@ import pybullet
 import executive.evaluation as evaluation
 import executive.stack as stack_module
 
-OBJECTS = ("categories", "shapes", "household")
-
-
 def _watched_trial(spec: evaluation.TrialSpec) -> dict:
     """One trial, with the largest pre-closing contact force of each grasp."""
     grasps: list[dict] = []
@@ -91,11 +88,11 @@ def _init() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hardware.sim import CATEGORIES, FAMILIES, SHAPE
+    from hardware.sim import OBJECT_SETS
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain")
-    parser.add_argument("--objects", choices=OBJECTS, default="categories")
+    parser.add_argument("--objects", choices=tuple(OBJECT_SETS), default="categories")
     parser.add_argument("--scenes", nargs="+", default=["single", "cluttered", "stacked"])
     parser.add_argument("--trials", type=int, default=2, help="per scene type and category")
     parser.add_argument("--seed", type=int, default=0)
@@ -103,8 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--json", help="also write every trial's grasps to this file")
     args = parser.parse_args(argv)
-    categories = {"categories": list(CATEGORIES), "shapes": [SHAPE], "household": list(FAMILIES)}[args.objects]
-    specs = evaluation.trial_specs(args.scenes, ["click"], categories, args.trials, args.seed, (True,), args.world)
+    specs = evaluation.trial_specs(args.scenes, ["click"], list(OBJECT_SETS[args.objects]), args.trials, args.seed, (True,), args.world)
     with Pool(args.workers, initializer=_init) as pool:
         trials = pool.map(_watched_trial, specs)
     grasps = [g for t in trials for g in t["grasps"]]

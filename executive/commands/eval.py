@@ -14,7 +14,7 @@ from executive import arguments
 
 NAME = "eval"
 HELP = "evaluate grasp success in simulation per category, scene type and mode, raw vs corrected"
-OBJECT_SETS = ("categories", "household", "shapes")
+OBJECT_SETS = ("categories", "household", "shapes")  # hardware.sim.OBJECT_SETS' names: --help starts no pybullet
 
 
 def _csv(choices):
@@ -73,9 +73,9 @@ def run(args: argparse.Namespace) -> int:
     from executive.errors import UserError
     from executive.evaluation import (append_journal, failures, format_tables, progress_bar, read_journal,
                                       rewrite_journal, run_trials, summarise, trial_specs, write_outputs)
-    from hardware.sim import CATEGORIES, FAMILIES, SHAPE
+    from hardware.sim import OBJECT_SETS as KINDS
 
-    known = {"categories": CATEGORIES, "household": FAMILIES, "shapes": (SHAPE,)}[args.objects]
+    known = KINDS[args.objects]
     categories = known
     if args.categories:
         categories = tuple(c.strip() for c in args.categories.split(","))

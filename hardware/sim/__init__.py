@@ -30,9 +30,9 @@ def _import_pybullet_quietly() -> None:
 
 _import_pybullet_quietly()
 
-from hardware.sim.objects import CATEGORIES, FAMILIES, SHAPE  # noqa: E402
+from hardware.sim.objects import CATEGORIES, FAMILIES, OBJECT_SETS, SHAPE  # noqa: E402
 from hardware.sim.scenes import DEFAULT_SCENE_FILE, SCENE_NAMES, ObjectSpec, SceneSpec, build_scene_spec, load_scene_file  # noqa: E402
 from hardware.sim.workcell import SceneObject, SimWorkcell  # noqa: E402
 
-__all__ = ["CATEGORIES", "FAMILIES", "SHAPE", "DEFAULT_SCENE_FILE", "SCENE_NAMES", "ObjectSpec", "SceneSpec", "SceneObject", "SimWorkcell",
+__all__ = ["CATEGORIES", "FAMILIES", "OBJECT_SETS", "SHAPE", "DEFAULT_SCENE_FILE", "SCENE_NAMES", "ObjectSpec", "SceneSpec", "SceneObject", "SimWorkcell",
            "build_scene_spec", "load_scene_file"]

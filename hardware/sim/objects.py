@@ -46,6 +46,8 @@ from hardware.errors import SceneError
 CATEGORIES = ("horse", "crocodile", "turtle", "dinosaur", "banana", "mango", "lemon", "tape", "bottle", "box")
 FAMILIES = ("mug", "bowl", "open_box", "ball", "flat", "tall", "tool")
 SHAPE = "shape"  # category label of objects no detector knows (random shapes, user meshes / URDFs)
+# The object sets an evaluation draws its targets from (`executive eval --objects`), by name.
+OBJECT_SETS = {"categories": CATEGORIES, "household": FAMILIES, "shapes": (SHAPE,)}
 PYBULLET_DATA_PREFIX = "pybullet_data:"
 RANDOM_SHAPE_COUNT = 1000  # pybullet_data/random_urdfs/000 ... 999
 
