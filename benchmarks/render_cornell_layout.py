@@ -13,11 +13,12 @@ it as it reads Cornell (with Cornell's nominal intrinsics and no camera pose):
 Objects: the grasp network's held-out categories (dinosaur, mango) and the household families of
 ``hardware.sim.objects.FAMILIES``, in turn; neither was in its training data. Each image's target is
 labelled by the training data's analytic antipodal test (``perception.training.grasp_data``), and at
-most ``--rectangles`` of its labels are kept (seeded), about as many as a Cornell image has. A seed
+most ``--rectangles`` of its labels are kept (seeded), about as many as a Cornell image has; ``--rectangles
+0`` keeps them all (Jacquard's convention: every grasp that holds is a label). A seed
 whose target gets no label (a flat object the fingers cannot reach under) moves on to the next one.
 No pybullet_data model but ``random_urdfs`` is used (those are kept for independent checks).
 
-    .venv/bin/python benchmarks/render_cornell_layout.py --out /tmp/cornell_sim [--images 45] [--seed 0] [--ray local]
+    .venv/bin/python benchmarks/render_cornell_layout.py --out /tmp/cornell_sim [--images 45] [--seed 0] [--rectangles 8] [--ray local]
 """
 from __future__ import annotations
 
@@ -61,7 +62,7 @@ def render_image(kind: str, seed: int, rectangles: int, camera: CameraPose) -> t
     grasps = labels[0].grasps
     if not grasps:
         return None
-    chosen = rng.choice(len(grasps), size=min(rectangles, len(grasps)), replace=False)
+    chosen = rng.choice(len(grasps), size=min(rectangles or len(grasps), len(grasps)), replace=False)
     rects = [GraspRectangle.from_center((grasps[i].u, grasps[i].v), grasps[i].angle, grasps[i].opening_px, grasps[i].jaw_px)
              for i in sorted(chosen)]
     return frame.rgb, frame.depth, rects
@@ -104,10 +105,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="folder to write (outside git)")
     parser.add_argument("--images", type=int, default=45)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--rectangles", type=int, default=8, help="labels kept per image (default 8)")
+    parser.add_argument("--rectangles", type=int, default=8, help="labels kept per image (default 8; 0: every label)")
     parser.add_argument("--ray", metavar="ADDRESS", help="render the kinds as tasks on a Ray cluster (docs/cluster.md); "
                                                          "--out must be a folder every node shares")
     args = parser.parse_args(argv)
+    if args.rectangles < 0:
+        parser.error(f"--rectangles {args.rectangles}: give a count of labels per image, or 0 for every label")
     if args.ray:
         from executive.cluster import render_shards
 
