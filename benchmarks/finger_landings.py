@@ -26,6 +26,7 @@ import pybullet
 import executive.evaluation as evaluation
 import executive.stack as stack_module
 
+
 def _watched_trial(spec: evaluation.TrialSpec) -> dict:
     """One trial, with the largest pre-closing contact force of each grasp."""
     grasps: list[dict] = []
@@ -35,7 +36,7 @@ def _watched_trial(spec: evaluation.TrialSpec) -> dict:
     def watching_build(*args, **kwargs):
         stack = build(*args, **kwargs)
         sim = stack.sim
-        target = sim.objects[sim.scene.target] if sim.scene.target is not None else sim.objects[0]
+        target = evaluation.click_target(sim, spec.category)
         gripper = sim.robot.gripper
         close = gripper.close
 

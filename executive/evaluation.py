@@ -149,6 +149,14 @@ def _init_worker(weights, detector_weights, tree_file, raw_tree_file) -> None:
         load_tree(path)  # fail early on a broken tree
 
 
+def click_target(sim, category: str):
+    """The object a click trial points at: the one the scene was drawn for (in a stacked scene the one on
+    top, not another of its category that may lie under it), else the first object of ``category``."""
+    if sim.scene.target is not None:
+        return sim.objects[sim.scene.target]
+    return next(o for o in sim.objects if o.category == category)
+
+
 def run_trial(spec: TrialSpec) -> TrialResult:
     """Build the trial's scene and stack, give the instruction, tick until its result, judge it."""
     from executive.runner import Runner
@@ -171,9 +179,7 @@ def run_trial(spec: TrialSpec) -> TrialResult:
         sim = stack.sim
         candidates = [o for o in sim.objects if o.category == spec.category]
         if spec.mode == "click":
-            # The object the scene was drawn for: in a stacked scene the one on top, not another of its
-            # category that may lie under it.
-            target = sim.objects[scene.target] if scene.target is not None else candidates[0]
+            target = click_target(sim, spec.category)
             visible = sim.visible_pixels(target)
             if len(visible) == 0:
                 return _unjudged(spec, "target_hidden", {})
