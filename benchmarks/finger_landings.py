@@ -24,6 +24,7 @@ import numpy as np
 import pybullet
 
 import executive.evaluation as evaluation
+from executive import arguments
 import executive.stack as stack_module
 
 
@@ -89,16 +90,16 @@ def _init() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hardware.sim import OBJECT_SETS
+    from hardware.sim import OBJECT_SETS, SCENE_NAMES
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--world", choices=("plain", "randomised"), default="plain")
     parser.add_argument("--objects", choices=tuple(OBJECT_SETS), default="categories")
-    parser.add_argument("--scenes", nargs="+", default=["single", "cluttered", "stacked"])
-    parser.add_argument("--trials", type=int, default=2, help="per scene type and category")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--force", type=float, default=5.0, help="N: a grasp whose pre-closing contact reaches this landed")
-    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--scenes", nargs="+", choices=SCENE_NAMES, default=list(SCENE_NAMES))
+    parser.add_argument("--trials", type=arguments.count, default=2, help="per scene type and category")
+    parser.add_argument("--seed", type=arguments.seed, default=0)
+    parser.add_argument("--force", type=arguments.number(0.0, 1000.0, low_inclusive=False), default=5.0, help="N: a grasp whose pre-closing contact reaches this landed")
+    parser.add_argument("--workers", type=arguments.threads, default=2)
     parser.add_argument("--json", help="also write every trial's grasps to this file")
     args = parser.parse_args(argv)
     specs = evaluation.trial_specs(args.scenes, ["click"], list(OBJECT_SETS[args.objects]), args.trials, args.seed, (True,), args.world)
