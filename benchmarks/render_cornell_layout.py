@@ -30,6 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from executive import arguments
 from hardware.errors import SceneError
 from hardware.sim import FAMILIES, build_scene_spec
 from hardware.sim.randomised import CameraPose
@@ -105,12 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, required=True, help="folder to write (outside git)")
     parser.add_argument("--images", type=int, default=45)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--rectangles", type=int, default=8, help="labels kept per image (default 8; 0: every label)")
+    parser.add_argument("--rectangles", type=arguments.integer(0, 10**6), default=8,
+                        help="labels kept per image (default 8; 0: every label)")
     parser.add_argument("--ray", metavar="ADDRESS", help="render the kinds as tasks on a Ray cluster (docs/cluster.md); "
                                                          "--out must be a folder every node shares")
     args = parser.parse_args(argv)
-    if args.rectangles < 0:
-        parser.error(f"--rectangles {args.rectangles}: give a count of labels per image, or 0 for every label")
     if args.ray:
         from executive.cluster import render_shards
 
