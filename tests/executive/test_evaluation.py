@@ -245,3 +245,11 @@ def test_shape_trials_aim_at_random_shapes_the_grasp_network_never_trained_on():
         target = scene.objects[scene.target]
         assert target.category == SHAPE and is_held_out(SHAPE, target.urdf, GeneratorParams())
         assert shape_index(target.urdf) % GeneratorParams().held_out_shape_every == 0
+
+
+def test_the_eval_commands_object_set_names_are_the_simulations():
+    """`executive eval --help` lists the names without starting pybullet; they must be the sets it runs."""
+    from executive.commands import eval as eval_command
+    from hardware.sim import OBJECT_SETS
+
+    assert eval_command.OBJECT_SETS == tuple(OBJECT_SETS)
