@@ -36,6 +36,13 @@ When the centroid of step 2 falls into a hole of the mask (a tape's inside, betw
 C), a grasp there would span the whole object: the raw grasp is returned (reason
 "centroid_in_hole"). Grasping the ring's wall instead scores better on the rectangle metric but
 holds worse in the simulation (the fingers tip the wall up); docs/results.md has the figures.
+A centroid on a container's inside (a floor, ``TargetMask.inside``) says nothing about where to hold
+its walls. A round container (a mug, a bowl) keeps the raw grasp, usually on a wall (reason
+"centroid_in_container"): a grasp centred on its floor spans it, its curved walls slip out, and the
+lift refuses it anyway (the fingers would land on the rim). An open box or a tray, whose outline fills
+its minimum-area rectangle (``box_fill``, the lift's own whole-box test), is grasped across its narrow
+side through its middle, the side plus the margin (reason "across_box"), as the lift would grasp it
+outside its walls; a box wider than ``max_width_px`` keeps the raw grasp.
 
 Degenerate cases (empty crop, a sliver, an axis that misses the hull, a bad
 mask) return the raw grasp with ``corrected=False`` and a reason; the
@@ -50,6 +57,7 @@ import cv2
 import numpy as np
 
 from perception.errors import PerceptionReason
+from perception.lift import LiftParams, across_narrow_side, box_outline
 from perception.metric import angle_difference
 from perception.postprocess import wrap_angle
 from perception.types import Grasp2D, TargetMask
@@ -70,6 +78,8 @@ class CorrectionParams:
         (see perception.lift.pixels_for_distance).
     jaw_ratio, min_jaw_px: crop extent across the grasp axis = max(jaw_ratio * width, min_jaw_px).
     min_area_px: crops with fewer mask pixels are slivers, not objects.
+    box_fill: share of its minimum-area rectangle a container's outline fills to be an open box, not a
+        round container (see the module docstring); the lift's own test.
     """
 
     angle_threshold_deg: float = 30.0
@@ -78,6 +88,7 @@ class CorrectionParams:
     jaw_ratio: float = 1.0
     min_jaw_px: float = 10.0
     min_area_px: int = 20
+    box_fill: float = LiftParams.box_fill
 
 
 @dataclass(frozen=True)
@@ -85,8 +96,8 @@ class CorrectionResult:
     """The grasp to use, whether Algorithm 1 changed it, and why.
 
     reason: ``corrected`` (centre, angle and width from the mask), ``angle_kept`` (centre and width
-    corrected, the rectangle's angle was beyond the threshold), or why the raw grasp is returned
-    (``empty_crop``, ``sliver``, ``centroid_in_hole``, ``axis_misses_hull``, ``bad_mask``, ``bad_grasp``);
+    corrected, the rectangle's angle was beyond the threshold), ``across_box`` (an open box's grasp), or why the raw grasp is returned
+    (``empty_crop``, ``sliver``, ``centroid_in_hole``, ``centroid_in_container``, ``axis_misses_hull``, ``bad_mask``, ``bad_grasp``);
     see PerceptionReason.
     """
 
@@ -128,6 +139,17 @@ def _chord(hull: np.ndarray, point: np.ndarray, direction: np.ndarray) -> tuple[
     return min(ts), max(ts)
 
 
+def _container(grasp: Grasp2D, mask: np.ndarray, params: CorrectionParams) -> CorrectionResult:
+    """The grasp of a container whose inside holds the crop's centroid: across an open box's narrow side through
+    its middle, or the raw grasp of a round container or of a box wider than ``max_width_px``."""
+    corners = box_outline(mask, params.box_fill)
+    if corners is not None:
+        across = across_narrow_side(corners, PIXEL_EXTENT_PX + params.margin_px, grasp.quality)
+        if across.width <= params.max_width_px:
+            return CorrectionResult(across, True, PerceptionReason.ACROSS_BOX, grasp)
+    return CorrectionResult(grasp, False, PerceptionReason.CENTROID_IN_CONTAINER, grasp)
+
+
 def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
                   params: CorrectionParams = CorrectionParams()) -> CorrectionResult:
     """Algorithm 1: the grasp re-centred, re-aligned and re-sized on the target mask (never raises)."""
@@ -162,8 +184,12 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     moments = cv2.moments(crop, binaryImage=True)
     centre = np.array([moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]])
     ci, cj = int(round(centre[1])), int(round(centre[0]))
-    if not crop[min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)]:
+    ci, cj = min(max(ci, 0), crop.shape[0] - 1), min(max(cj, 0), crop.shape[1] - 1)
+    if not crop[ci, cj]:
         return raw(PerceptionReason.CENTROID_IN_HOLE)
+    inside = mask.inside if isinstance(mask, TargetMask) else None
+    if inside is not None and inside[v0 + ci, u0 + cj]:
+        return _container(grasp, m, params)
 
     contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     points = np.concatenate([c.reshape(-1, 2) for c in contours]).astype(np.float32)

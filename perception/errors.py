@@ -22,12 +22,14 @@ class PerceptionReason(ReasonCode):
     BAD_MASK = "bad_mask", "a target mask is empty or of the wrong shape"
     BAD_GRASP = "bad_grasp", "a grasp is malformed (not finite, zero width)"
     BAD_PARAMETERS = "bad_parameters", "perception settings are malformed"
-    # The grasp correction's outcomes (Algorithm 1): the first two correct, the others keep the raw grasp.
+    # The grasp correction's outcomes (Algorithm 1): the first three correct, the others keep the raw grasp.
     CORRECTED = "corrected", "centre, angle and width taken from the mask"
     ANGLE_KEPT = "angle_kept", "centre and width corrected; the angle was beyond the threshold"
+    ACROSS_BOX = "across_box", "an open box grasped across its narrow side through its middle"
     EMPTY_CROP = "empty_crop", "the mask has no pixel around the grasp"
     SLIVER = "sliver", "the mask around the grasp is too thin to correct with"
     CENTROID_IN_HOLE = "centroid_in_hole", "the mask's centroid lies in a hole (a ring)"
+    CENTROID_IN_CONTAINER = "centroid_in_container", "the mask's centroid lies on a container's inside"
     AXIS_MISSES_HULL = "axis_misses_hull", "the corrected axis does not cross the object's hull"
     # Weights, data sets and training.
     MISSING_WEIGHTS = "missing_weights", "a weights file does not exist"

@@ -263,7 +263,7 @@ def _finger_floor(frame: RGBDFrame, mask: np.ndarray, center, angle: float, open
     return max(floors) if floors else None
 
 
-def _box_outline(mask: np.ndarray, fill: float) -> np.ndarray | None:
+def box_outline(mask: np.ndarray, fill: float) -> np.ndarray | None:
     """The corners (4, 2) px of the mask's minimum-area rectangle when its largest outline fills at least
     ``fill`` of it (a box seen from above), else None."""
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
@@ -286,7 +286,7 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     ``plate_height`` or more above its support) and no open box either: the mask along the grasp axis,
     within the gripper's reach, does not rise to a wall on both sides of the centre.
     """
-    corners = _box_outline(mask, params.box_fill)
+    corners = box_outline(mask, params.box_fill)
     if corners is None:
         return None
     vs, us = mask_pixels(mask)
@@ -302,15 +302,19 @@ def _box_grasp(frame: RGBDFrame, mask: np.ndarray, grasp: Grasp2D, z_cam: float,
     if not _walls_on_both_sides(frame, us, vs, heights, grasp, z_cam, px_per_m, max_opening_px, params) \
             and rim - _support_height(frame, mask, params) >= params.plate_height:
         return None
+    across = across_narrow_side(corners, 2 * params.finger_clearance * px_per_m, grasp.quality)
+    return (across, rim) if across.width <= max_opening_px else None
+
+
+def across_narrow_side(corners: np.ndarray, clearance_px: float, quality: float) -> Grasp2D:
+    """The grasp across the narrow side of the rectangle ``corners`` (4, 2) px through its middle, opening to
+    that side plus ``clearance_px``."""
     edges = [corners[1] - corners[0], corners[2] - corners[1]]
     narrow = min(edges, key=np.linalg.norm)
-    width = float(np.linalg.norm(narrow)) + 2 * params.finger_clearance * px_per_m
-    if width > max_opening_px:
-        return None
     centre = corners.mean(axis=0)
     angle = math.atan2(float(narrow[1]), float(narrow[0]))
     angle += math.pi if angle <= -math.pi / 2 else -math.pi if angle > math.pi / 2 else 0.0  # into (-pi/2, pi/2]
-    return Grasp2D((float(centre[0]), float(centre[1])), angle, width, grasp.quality), rim
+    return Grasp2D((float(centre[0]), float(centre[1])), angle, float(np.linalg.norm(narrow)) + clearance_px, quality)
 
 
 def _walls_on_both_sides(frame: RGBDFrame, us, vs, heights, grasp: Grasp2D, z_cam: float, px_per_m: float,

@@ -32,11 +32,16 @@ class GraspMaps:
 
 @dataclass(frozen=True)
 class TargetMask:
-    """The selected object's binary mask (HxW bool over the camera image) and its score in [0, 1]."""
+    """The selected object's binary mask (HxW bool over the camera image) and its score in [0, 1].
+
+    inside: the mask's pixels that are a container's inside (the floor of a cup, a bowl or an open box,
+    enclosed by its rim and below it), HxW bool, or None when the object holds no such pixel.
+    """
 
     mask: np.ndarray
     score: float
     prompt: str  # "point" or "box"
+    inside: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -102,16 +102,16 @@ def evaluate(dataset, indices, network, margin_px: float, progress=None) -> dict
         peaks = grasps_from_maps(maps, max_peaks=1)
         counts["network_peak"] += int(bool(peaks) and is_grasp_correct(peaks[0], sample.rectangles))
         try:
-            mask = segment(frame, BoxPrompt(*_union_box(sample.rectangles))).mask if cornell else sample.mask
+            target = segment(frame, BoxPrompt(*_union_box(sample.rectangles))) if cornell else sample.mask
         except PerceptionError:
             counts["mask_failures"] += 1
             continue
         try:
-            raw = select_grasps(maps, mask, k=1)[0]
+            raw = select_grasps(maps, target.mask if cornell else target, k=1)[0]
         except PerceptionError:
             counts["no_grasp_in_mask"] += 1
             continue
-        result = correct_grasp(raw, mask, CorrectionParams(margin_px=margin_px, max_width_px=float(crop.size)))
+        result = correct_grasp(raw, target, CorrectionParams(margin_px=margin_px, max_width_px=float(crop.size)))
         counts["corrections_applied"] += int(result.corrected)
         counts["raw"] += int(is_grasp_correct(raw, sample.rectangles))
         counts["corrected"] += int(is_grasp_correct(result.grasp, sample.rectangles))

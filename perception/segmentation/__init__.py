@@ -38,7 +38,9 @@ whose weights cannot be had here):
    something standing on the object is higher), the mask is brought back to camera
    resolution, where its pixels that lie on the table in the camera's own depth are dropped
    (the working resolution blurs the outline by a pixel or two), and the score rates how much
-   of the mask boundary lies on real edges and how compact the mask is.
+   of the mask boundary lies on real edges and how compact the mask is. The mask's pixels that
+   its top encloses and that lie below it (a container's floor) are its ``inside``, which the grasp
+   correction keeps its grasps off.
 
 ``segment_objects(frame)`` (``Segmenter.objects``) prompts every object in view in turn, for category
 mode's shape search.
@@ -49,7 +51,7 @@ few milliseconds on a small CPU.
 Where each step lives: ``inputs`` (the prompts, the parameters and the checks on them), ``scene``
 (steps 1-2: the support plane, the heights, the foreground), ``parts`` (step 3), ``growth`` with
 ``separation`` (step 4), ``point``, ``container`` and ``box`` (step 5, with the side walls in
-``walls``), ``finishing`` (step 6, whose container inside is ``container``'s too), and ``segmenter``,
+``walls``), ``finishing`` (step 6, whose container insides are ``container``'s too), and ``segmenter``,
 which runs them in this order; ``region`` is the working-resolution mask they pass on.
 """
 from perception.segmentation.inputs import BoxPrompt, PointPrompt, SegmentationParams

@@ -85,3 +85,26 @@ def container_insides(
                 and chroma_distance(scene.parts, parts[hole], ring_parts) <= params.container_chroma):
             inside[k] = True
     return inside
+
+
+def container_floor(scene: Scene, region: Region, params: SegmentationParams) -> np.ndarray:
+    """The region's pixels (over its window) that are a container's inside: enclosed by the region's top
+    (its pixels within ``container_rise`` of its highest), at least that much below it, in a hole of the top
+    that the region fills (``container_enclosed`` of it). Empty for a solid object, whose top encloses
+    nothing lower, and for a tape, whose hole shows the table and is not in its mask."""
+    height = scene.height[region.rows, region.cols]
+    inside = np.zeros(region.mask.shape, bool)
+    heights = height[region.mask & np.isfinite(height)]
+    if heights.size == 0:
+        return inside
+    top = float(np.percentile(heights, 95))
+    rim = (region.mask & (height >= top - params.container_rise)).astype(np.uint8)
+    closed = cv2.morphologyEx(rim, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
+    outside = np.pad(closed == 0, 1, constant_values=True).astype(np.uint8)
+    count, pieces = cv2.connectedComponents(outside, connectivity=4)
+    border = pieces[0, 0]
+    pieces = pieces[1:-1, 1:-1]
+    holes = (pieces != border) & (closed == 0)
+    area = np.bincount(pieces[holes], minlength=count)
+    filled = np.bincount(pieces[holes & region.mask], minlength=count) >= params.container_enclosed * np.maximum(area, 1)
+    return holes & region.mask & filled[pieces]

@@ -11,12 +11,13 @@ import numpy as np
 from hardware.types import RGBDFrame
 from perception.errors import PerceptionError, PerceptionReason
 from perception.segmentation.box import box_iou, box_region, working_box
-from perception.segmentation.container import with_container
+from perception.segmentation.container import container_floor, with_container
 from perception.segmentation.finishing import fill_holes, mask_score, to_camera_resolution, trim_to_foreground
 from perception.segmentation.inputs import (
     BoxPrompt, PointPrompt, SegmentationParams, check_frame, check_params, check_prompt,
 )
 from perception.segmentation.point import point_region
+from perception.segmentation.region import Region
 from perception.segmentation.scene import prepare
 from perception.types import TargetMask
 
@@ -117,7 +118,10 @@ class Segmenter:
                 raise PerceptionError(PerceptionReason.NO_OBJECT_AT_POINT, f"click ({prompt.u:.0f}, {prompt.v:.0f}): "
                                       "nothing stands above the table there; click on an object")
             raise PerceptionError(PerceptionReason.NO_OBJECT_IN_BOX, "nothing stands above the table in the box")
-        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind)
+        floor = container_floor(scene, region, p)
+        inside = mask & to_camera_resolution(Region(floor, region.i0, region.j0), height, width, p.scale) if floor.any() else None
+        return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind,
+                          inside=inside if inside is not None and inside.any() else None)
 
 
 _default_segmenter: Segmenter | None = None

@@ -57,6 +57,43 @@ def test_ring_whose_centroid_lies_in_its_hole_keeps_the_raw_grasp():
     assert result.grasp == predicted
 
 
+def _bowl(radius: float = 40.0, wall: float = 8.0):
+    """A round container seen from above: the mask is the whole disc, its inside the floor within the wall."""
+    vs, us = np.mgrid[0:200, 0:200]
+    r = np.hypot(us - 100.0, vs - 100.0)
+    return r <= radius, r < radius - wall
+
+
+def test_a_round_containers_wall_grasp_is_kept_not_moved_to_its_floor():
+    # Re-centring on the centroid would span the whole bowl, whose curved walls slip out of the fingers.
+    mask, inside = _bowl()
+    on_wall = Grasp2D((136.0, 101.0), 0.05, 30.0, 0.7)
+    result = correct_grasp(on_wall, TargetMask(mask, 1.0, "point", inside=inside), CorrectionParams(margin_px=25.0))
+    assert not result.corrected and result.reason == "centroid_in_container"
+    assert result.grasp == on_wall
+    # without the inside (a solid disc of the same outline) the grasp is centred as usual
+    solid = correct_grasp(on_wall, TargetMask(mask, 1.0, "point"), CorrectionParams(margin_px=25.0))
+    assert solid.corrected and math.dist(solid.grasp.center, (100.0, 100.0)) <= 2.0
+
+
+def test_an_open_box_is_grasped_across_its_narrow_side_through_its_middle():
+    # A box's outline fills its minimum-area rectangle: held outside its walls, across, as the lift grasps it.
+    angle = math.radians(25)
+    mask = rotated_rectangle_mask((200, 220), (100.0, 100.0), 50.0, 70.0, angle)
+    inside = rotated_rectangle_mask((200, 220), (100.0, 100.0), 40.0, 60.0, angle)
+    at_one_end = Grasp2D((100.0 - 28 * math.sin(angle), 100.0 + 28 * math.cos(angle)), angle + 1.2, 20.0, 0.7)
+    target = TargetMask(mask, 1.0, "point", inside=inside)
+    result = correct_grasp(at_one_end, target, CorrectionParams(margin_px=10.0))
+    assert result.corrected and result.reason == "across_box"
+    g = result.grasp
+    assert math.dist(g.center, (100.0, 100.0)) <= 1.0
+    assert math.degrees(abs(math.remainder(g.angle - angle, math.pi))) <= 2.0
+    assert abs(g.width - (50 + 10)) <= 2.0
+    # a box wider than the gripper opens keeps the raw grasp
+    narrow = correct_grasp(at_one_end, target, CorrectionParams(margin_px=10.0, max_width_px=55.0))
+    assert not narrow.corrected and narrow.reason == "centroid_in_container" and narrow.grasp == at_one_end
+
+
 def test_l_shape_corner_grasp_changes_angle_by_at_most_the_threshold():
     mask = np.zeros((200, 200), bool)
     mask[40:60, 40:140] = True
