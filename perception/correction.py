@@ -33,7 +33,7 @@ rectangle metric (so a prediction the metric accepts by angle is never turned
 into a different grasp) and rejects the unstable 30-45 degree band.
 
 When the centroid of step 2 falls into a hole of the mask (a tape's inside, between the arms of a
-C), a grasp there would span the whole object: the raw grasp is returned (reason
+C; a speck of a few pixels is no hole, ``max_speck_px``), a grasp there would span the whole object: the raw grasp is returned (reason
 "centroid_in_hole"). Grasping the ring's wall instead scores better on the rectangle metric but
 holds worse in the simulation (the fingers tip the wall up); docs/results.md has the figures.
 A centroid on a container's inside (a floor, ``TargetMask.inside``) says nothing about where to hold
@@ -78,6 +78,7 @@ class CorrectionParams:
         (see perception.lift.pixels_for_distance).
     jaw_ratio, min_jaw_px: crop extent across the grasp axis = max(jaw_ratio * width, min_jaw_px).
     min_area_px: crops with fewer mask pixels are slivers, not objects.
+    max_speck_px: holes of the mask smaller than this are specks of missing depth, not a ring's hole.
     box_fill: share of its minimum-area rectangle a container's outline fills to be an open box, not a
         round container (see the module docstring); the lift's own test.
     """
@@ -88,6 +89,7 @@ class CorrectionParams:
     jaw_ratio: float = 1.0
     min_jaw_px: float = 10.0
     min_area_px: int = 20
+    max_speck_px: int = 20
     box_fill: float = LiftParams.box_fill
 
 
@@ -96,9 +98,9 @@ class CorrectionResult:
     """The grasp to use, whether Algorithm 1 changed it, and why.
 
     reason: ``corrected`` (centre, angle and width from the mask), ``angle_kept`` (centre and width
-    corrected, the rectangle's angle was beyond the threshold), ``across_box`` (an open box's grasp), or why the raw grasp is returned
-    (``empty_crop``, ``sliver``, ``centroid_in_hole``, ``centroid_in_container``, ``axis_misses_hull``, ``bad_mask``, ``bad_grasp``);
-    see PerceptionReason.
+    corrected, the rectangle's angle was beyond the threshold), ``across_box`` (an open box's grasp), or
+    why the raw grasp is returned (``empty_crop``, ``sliver``, ``centroid_in_hole``,
+    ``centroid_in_container``, ``axis_misses_hull``, ``bad_mask``, ``bad_grasp``); see PerceptionReason.
     """
 
     grasp: Grasp2D
@@ -139,6 +141,17 @@ def _chord(hull: np.ndarray, point: np.ndarray, direction: np.ndarray) -> tuple[
     return min(ts), max(ts)
 
 
+def _specks_filled(window: np.ndarray, max_area: int) -> np.ndarray:
+    """The mask ``window`` with its holes of fewer than ``max_area`` pixels filled: pixels a depth drop-out or
+    the segmenter's trim took out of an object, not a ring's hole. A hole the window's edge cuts is kept."""
+    window = np.asarray(window, dtype=bool)
+    outside = np.pad(~window, 1, constant_values=True).astype(np.uint8)
+    _, labels, stats, _ = cv2.connectedComponentsWithStats(outside, connectivity=4)
+    speck = stats[:, cv2.CC_STAT_AREA] < max_area
+    speck[[0, labels[0, 0]]] = False
+    return window | speck[labels[1:-1, 1:-1]]
+
+
 def _container(grasp: Grasp2D, mask: np.ndarray, params: CorrectionParams) -> CorrectionResult:
     """The grasp of a container whose inside holds the crop's centroid: across an open box's narrow side through
     its middle, or the raw grasp of a round container or of a box wider than ``max_width_px``."""
@@ -174,7 +187,7 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     shift = 4  # sub-pixel corners for fillConvexPoly
     corners = np.round((polygon - [u0, v0]) * (1 << shift)).astype(np.int32)
     cv2.fillConvexPoly(region, corners, 1, lineType=cv2.LINE_8, shift=shift)
-    crop = (region.astype(bool) & m[v0:v1, u0:u1].astype(bool)).astype(np.uint8)
+    crop = (region.astype(bool) & _specks_filled(m[v0:v1, u0:u1], params.max_speck_px)).astype(np.uint8)
     area = int(crop.sum())
     if area == 0:
         return raw(PerceptionReason.EMPTY_CROP)
@@ -188,7 +201,7 @@ def correct_grasp(grasp: Grasp2D, mask: TargetMask | np.ndarray,
     if not crop[ci, cj]:
         return raw(PerceptionReason.CENTROID_IN_HOLE)
     inside = mask.inside if isinstance(mask, TargetMask) else None
-    if inside is not None and inside[v0 + ci, u0 + cj]:
+    if inside is not None and _specks_filled(inside[v0:v1, u0:u1], params.max_speck_px)[ci, cj]:
         return _container(grasp, m, params)
 
     contours, _ = cv2.findContours(crop, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)

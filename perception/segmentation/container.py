@@ -106,5 +106,6 @@ def container_floor(scene: Scene, region: Region, params: SegmentationParams) ->
     pieces = pieces[1:-1, 1:-1]
     holes = (pieces != border) & (closed == 0)
     area = np.bincount(pieces[holes], minlength=count)
-    filled = np.bincount(pieces[holes & region.mask], minlength=count) >= params.container_enclosed * np.maximum(area, 1)
+    in_mask = np.bincount(pieces[holes & region.mask], minlength=count)
+    filled = in_mask >= params.container_enclosed * np.maximum(area, 1)
     return holes & region.mask & filled[pieces]

@@ -119,7 +119,9 @@ class Segmenter:
                                       "nothing stands above the table there; click on an object")
             raise PerceptionError(PerceptionReason.NO_OBJECT_IN_BOX, "nothing stands above the table in the box")
         floor = container_floor(scene, region, p)
-        inside = mask & to_camera_resolution(Region(floor, region.i0, region.j0), height, width, p.scale) if floor.any() else None
+        inside = None
+        if floor.any():
+            inside = mask & to_camera_resolution(Region(floor, region.i0, region.j0), height, width, p.scale)
         return TargetMask(mask=mask, score=float(np.clip(score, 0.0, 1.0)), prompt=kind,
                           inside=inside if inside is not None and inside.any() else None)
 

@@ -57,6 +57,16 @@ def test_ring_whose_centroid_lies_in_its_hole_keeps_the_raw_grasp():
     assert result.grasp == predicted
 
 
+def test_a_speck_of_missing_pixels_under_the_centroid_is_no_hole():
+    mask = rotated_rectangle_mask((200, 220), (100.0, 100.0), 40.0, 60.0, 0.0)
+    mask[99:101, 99:102] = False  # a depth drop-out where the centroid falls
+    predicted = Grasp2D((104.0, 100.0), 0.0, 30.0, 0.7)
+    result = correct_grasp(predicted, TargetMask(mask, 1.0, "point"), CorrectionParams(margin_px=10.0))
+    assert result.corrected and math.dist(result.grasp.center, (100.0, 100.0)) <= 1.5
+    mask[90:111, 92:109] = False  # a hole of 357 px is a ring's
+    assert correct_grasp(predicted, TargetMask(mask, 1.0, "point"), CorrectionParams(margin_px=10.0)).reason == "centroid_in_hole"
+
+
 def _bowl(radius: float = 40.0, wall: float = 8.0):
     """A round container seen from above: the mask is the whole disc, its inside the floor within the wall."""
     vs, us = np.mgrid[0:200, 0:200]

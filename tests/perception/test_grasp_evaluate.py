@@ -115,3 +115,30 @@ def test_cornell_masks_come_from_the_segmenter_with_a_box_prompt(tmp_path):
     figures = evaluate(ds, [0], PeakAt(u0 + 25, v0 + 12, math.radians(70), 12.0), margin_px=10.0)
     assert figures["mask_failures"] == 0 and figures["corrections_applied"] == 1
     assert figures["accuracy_corrected"] == 1.0
+
+
+def test_in_the_cornell_layout_a_bowl_keeps_its_wall_grasp_and_an_open_box_is_grasped_across(tmp_path):
+    from executive.commands.evaluate_grasps import _cornell_frame, _union_box
+    from perception.correction import CorrectionParams, correct_grasp
+    from perception.metric import is_grasp_correct
+    from perception.segmentation import BoxPrompt, segment
+    from perception.types import Grasp2D
+    from tests.benchmarks import load_script
+
+    script = load_script("render_cornell_layout")
+    assert script.render_set(tmp_path, images=5, seed=0, rectangles=0, log=lambda line: None) == 5
+    dataset = open_dataset(f"cornell:{tmp_path}")
+    for index, kind in ((3, "bowl"), (4, "open_box")):
+        assert script.KINDS[index] == kind
+        sample = dataset[index]
+        target = segment(_cornell_frame(sample), BoxPrompt(*_union_box(sample.rectangles)))
+        assert target.inside is not None, kind
+        rows, cols = np.nonzero(target.mask)
+        row = int(np.median(rows))
+        left = int(cols[rows == row].min())
+        on_wall = Grasp2D((left + 4.0, float(row)), 0.0, 30.0, 0.9)  # across the left wall
+        result = correct_grasp(on_wall, target, CorrectionParams(margin_px=25.0, max_width_px=224.0))
+        if kind == "bowl":
+            assert result.reason == "centroid_in_container" and result.grasp == on_wall
+        else:
+            assert result.reason == "across_box" and is_grasp_correct(result.grasp, sample.rectangles)
