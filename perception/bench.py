@@ -2,7 +2,9 @@
 
 ``run(frames=50, mode="click")`` times, per frame of the simulated workcell
 (``hardware.sim.SimWorkcell`` on its embedded default scene, a new target
-object each frame): pre-processing, the grasp network, post-processing, target
+object each frame; ``world="randomised"``: seeded single, cluttered and stacked
+scenes of the randomised world in turn, every object in view the target of one
+frame, where category mode's shape search runs far more often): pre-processing, the grasp network, post-processing, target
 selection (``mode="click"``: the segmenter with a point prompt at a pixel
 inside the object; ``mode="category"``: category mode's target, ``perception.category.find_target``:
 the detector, the segmenter with its best box of the object's category and the shape
@@ -92,23 +94,49 @@ def synthetic_box_scene(seed: int = 0, size=(0.06, 0.035, 0.05), yaw: float = 0.
     return frame, box
 
 
-def _sim_frames(frames: int, seed: int):
-    """(frame, ground-truth mask, click (u, v), category) per frame from the pybullet workcell's default scene,
-    the target cycling over its objects; None when hardware.sim is not available."""
+WORLDS = ("plain", "randomised")
+RANDOMISED_SCENES = ("single", "cluttered", "stacked")
+# Scene seeds of the randomised bench: apart from every evaluation's and training set's seeds.
+RANDOMISED_BENCH_SEED = 9000
+# An object showing fewer pixels is no target a user would point at (the category tests' bound).
+MIN_TARGET_PX = 300
+
+
+def _sim_frames(frames: int, seed: int, world: str = "plain", named_only: bool = False):
+    """(frame, ground-truth mask, click (u, v), category) per frame from the pybullet workcell, the target
+    cycling over the objects in view: the default scene ("plain"), or one randomised scene after another
+    ("randomised", where ``named_only`` leaves out the distractors no category names, as category mode
+    must); None when hardware.sim is not available."""
     try:
         from hardware.sim import DEFAULT_SCENE_FILE, SimWorkcell
         from hardware.sim.export import click_pixel
+        from hardware.sim.objects import CATEGORIES
+        from hardware.sim.randomised import world_scene
     except ImportError:
         return None
     out = []
-    with SimWorkcell(scene=DEFAULT_SCENE_FILE, seed=seed) as cell:
-        ids = cell.segmentation()
-        for i in range(frames):
-            target = cell.objects[i % len(cell.objects)]
-            frame = cell.robot.camera.capture()
-            mask = ids == target.id
-            out.append((frame, mask, click_pixel(mask), target.category))
-            cell.robot.advance(1.0 / 30)
+    if world == "plain":
+        with SimWorkcell(scene=DEFAULT_SCENE_FILE, seed=seed) as cell:
+            ids = cell.segmentation()
+            for i in range(frames):
+                target = cell.objects[i % len(cell.objects)]
+                frame = cell.robot.camera.capture()
+                mask = ids == target.id
+                out.append((frame, mask, click_pixel(mask), target.category))
+                cell.robot.advance(1.0 / 30)
+        return out
+    scene_index = 0
+    while len(out) < frames:
+        scene_seed = RANDOMISED_BENCH_SEED + seed * 100 + scene_index
+        spec, variation = world_scene("randomised", RANDOMISED_SCENES[scene_index % len(RANDOMISED_SCENES)], scene_seed)
+        with SimWorkcell(scene=spec, seed=scene_seed, variation=variation) as cell:
+            ids = cell.segmentation()
+            for target in cell.objects:
+                mask = ids == target.id
+                named = target.category in CATEGORIES or not named_only
+                if named and np.count_nonzero(mask) >= MIN_TARGET_PX and len(out) < frames:
+                    out.append((cell.robot.camera.capture(), mask, click_pixel(mask), target.category))
+        scene_index += 1
     return out
 
 
@@ -136,12 +164,13 @@ def _figures(samples: list[float]) -> dict[str, float]:
 
 def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, channels_last: bool = True,
         num_threads: int | None = None, seed: int = 0, source: str = "auto", mode: str | None = "click",
-        detector_weights: str | Path | None = None) -> dict:
+        detector_weights: str | Path | None = None, world: str = "plain") -> dict:
     """Median and p90 ms per step over ``frames`` frames, plus totals and what was measured.
 
     source: "auto" (simulation if available, else synthetic), "sim" or "synthetic".
     mode: "click" (point-prompt segmentation), "category" (category mode's target: detector, box prompt, shapes) or None
     (ground-truth mask, no target selection).
+    world: the simulated frames' world, "plain" (the default scene) or "randomised" (see ``_sim_frames``).
     """
     import torch
 
@@ -159,6 +188,10 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench mode {mode!r}: use click, category or None")
     if source not in ("auto", "sim", "synthetic"):
         raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench source {source!r}: use auto, sim or synthetic")
+    if world not in WORLDS:
+        raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench world {world!r}: use plain or randomised")
+    if world == "randomised" and source == "synthetic":
+        raise PerceptionError(PerceptionReason.BAD_PARAMETERS, "the randomised world needs the simulation: use source='sim'")
     try:
         net = GraspNetwork.load(weights, num_threads=num_threads, fold=fold, channels_last=channels_last)
         weights_note = net.source
@@ -174,9 +207,9 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
 
         detector, shapes = Detector.load(detector_weights), ShapeClassifier.load()
 
-    scenes = None if source == "synthetic" else _sim_frames(frames, seed)
+    scenes = None if source == "synthetic" else _sim_frames(frames, seed, world, named_only=mode == "category")
     if scenes is None:
-        if source == "sim":
+        if source == "sim" or world == "randomised":
             raise PerceptionError(PerceptionReason.NO_SIMULATION, "hardware.sim is not available: use source='synthetic'")
         scenes = []
         for i in range(frames):
@@ -184,8 +217,12 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
             rows, cols = np.nonzero(mask)
             scenes.append((frame, mask, (int(np.median(cols)), int(np.median(rows))), "box"))
         scene_note = "synthetic box on a table" + (" (hardware.sim not available)" if source == "auto" else "")
-    else:
+    elif world == "plain":
         scene_note = "hardware.sim SimWorkcell default scene, target cycling over its objects"
+    else:
+        scene_note = (f"randomised world, scenes {'/'.join(RANDOMISED_SCENES)} in turn from seed "
+                      f"{RANDOMISED_BENCH_SEED + seed * 100}, every object in view a target"
+                      + (" (not the distractors no category names)" if mode == "category" else ""))
     scene_note += {None: ", ground-truth mask", "click": ", point prompt inside the target",
                    "category": ", detector box of the target's category"}[mode]
 

@@ -44,18 +44,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("click", "category"), help="perception mode (default: both)")
     parser.add_argument("--frames", type=arguments.count, default=50, help="camera frames for perception (default: 50)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+                        help="the perception frames' world: plain (the default scene) or randomised (seeded scenes "
+                             "of every type with random looks, camera and depth faults; default: plain)")
     parser.add_argument("--weights", help="grasp network weights (default: the shipped ones)")
     parser.add_argument("--detector-weights", help="detector weights (default: the shipped ones)")
 
 
-def measure(section: str, modes: tuple[str, ...], frames: int, weights=None, detector_weights=None) -> dict:
+def measure(section: str, modes: tuple[str, ...], frames: int, weights=None, detector_weights=None,
+            world: str = "plain") -> dict:
     """Every figure of the chosen section(s), as one dict (ms as {"median_ms", "p90_ms"})."""
     figures: dict = {}
     if section in ("perception", "all"):
         from perception.bench import run as perception_run
 
         figures["perception"] = {mode: perception_run(frames=frames, weights=weights, mode=mode,
-                                                      detector_weights=detector_weights) for mode in modes}
+                                                      detector_weights=detector_weights, world=world)
+                                  for mode in modes}
     if section in ("plan", "all"):
         from motion.bench import run as plan_run
 
@@ -82,7 +87,9 @@ def _cell(figure: dict | None) -> str:
 def format_table(figures: dict) -> str:
     lines = [f"{'module':<38} {'median ms':>9} {'p90 ms':>9}   paper / target"]
     for mode, perception in figures.get("perception", {}).items():
-        lines.append(f"-- perception, {mode} mode: {perception['frames']} frames, {perception['scene']}")
+        failed = ", ".join(f"{n} {reason}" for reason, n in perception["failed_frames"].items())
+        lines.append(f"-- perception, {mode} mode: {perception['frames']} frames, {perception['scene']}"
+                     + (f"; not timed, no target: {failed}" if failed else ""))
         for key, label in PERCEPTION_ROWS:
             if key in perception:
                 lines.append(f"{label:<38} {_cell(perception[key])}")
@@ -126,6 +133,6 @@ def run(args: argparse.Namespace) -> int:
     if args.frames < 2:
         raise UserError("--frames must be at least 2")
     modes = (args.mode,) if args.mode else ("click", "category")
-    figures = measure(args.section, modes, args.frames, args.weights, args.detector_weights)
+    figures = measure(args.section, modes, args.frames, args.weights, args.detector_weights, args.world)
     print(json.dumps(figures) if args.json else format_table(figures))
     return 0

@@ -26,6 +26,18 @@ def test_bench_json_has_every_module():
     assert figures["peak_memory_mb"] > 50
 
 
+def test_bench_of_the_randomised_world_times_frames_of_its_scenes():
+    done = subprocess.run([sys.executable, "-m", "executive.cli", "bench", "perception", "--world", "randomised",
+                           "--frames", "4", "--json"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    perception = json.loads(done.stdout)["perception"]
+    for mode in ("click", "category"):
+        figures = perception[mode]
+        assert figures["scene"].startswith("randomised world") and "default scene" not in figures["scene"]
+        assert figures["frames"] + sum(figures["failed_frames"].values()) == 4
+    assert _is_latency(perception["click"]["total"]) and _is_latency(perception["click"]["segmentation"])
+
+
 def test_bench_rejects_too_few_frames():
     done = subprocess.run([sys.executable, "-m", "executive.cli", "bench", "perception", "--frames", "1"],
                           capture_output=True, text=True, timeout=60)
