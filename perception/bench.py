@@ -238,9 +238,12 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         mask = gt_mask
         if mode == "category":
             spent = {"detection": 0.0, "segmentation": 0.0, "shapes": 0.0}
+            searched = time.perf_counter()
             mask = find_target(frame, category, _Timed(detector, "find", "detection", spent), _timed(segment, "segmentation", spent),
                                _timed(segment_objects, "segmentation", spent),
                                _Timed(shapes, "probabilities", "shapes", spent)).mask.mask
+            # The search's own work between those calls (its masks' pairs and pieces, their scores) is the search's.
+            spent["shapes"] += time.perf_counter() - searched - sum(spent.values())
             # find_target's steps interleave: each gets the time spent in it, in STEPS order.
             for step in ("detection", "segmentation", "shapes"):
                 stamps[step] = stamps[list(stamps)[-1]] + spent[step]
