@@ -95,7 +95,6 @@ def synthetic_box_scene(seed: int = 0, size=(0.06, 0.035, 0.05), yaw: float = 0.
 
 
 WORLDS = ("plain", "randomised")
-RANDOMISED_SCENES = ("single", "cluttered", "stacked")
 # Scene seeds of the randomised bench: apart from every evaluation's and training set's seeds.
 RANDOMISED_BENCH_SEED = 9000
 # An object showing fewer pixels is no target a user would point at (the category tests' bound).
@@ -108,7 +107,7 @@ def _sim_frames(frames: int, seed: int, world: str = "plain", named_only: bool =
     ("randomised", where ``named_only`` leaves out the distractors no category names, as category mode
     must); None when hardware.sim is not available."""
     try:
-        from hardware.sim import DEFAULT_SCENE_FILE, SimWorkcell
+        from hardware.sim import DEFAULT_SCENE_FILE, SCENE_NAMES, SimWorkcell
         from hardware.sim.export import click_pixel
         from hardware.sim.objects import CATEGORIES
         from hardware.sim.randomised import world_scene
@@ -128,7 +127,7 @@ def _sim_frames(frames: int, seed: int, world: str = "plain", named_only: bool =
     scene_index = 0
     while len(out) < frames:
         scene_seed = RANDOMISED_BENCH_SEED + seed * 100 + scene_index
-        spec, variation = world_scene("randomised", RANDOMISED_SCENES[scene_index % len(RANDOMISED_SCENES)], scene_seed)
+        spec, variation = world_scene("randomised", SCENE_NAMES[scene_index % len(SCENE_NAMES)], scene_seed)
         with SimWorkcell(scene=spec, seed=scene_seed, variation=variation) as cell:
             ids = cell.segmentation()
             for target in cell.objects:
@@ -220,7 +219,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     elif world == "plain":
         scene_note = "hardware.sim SimWorkcell default scene, target cycling over its objects"
     else:
-        scene_note = (f"randomised world, scenes {'/'.join(RANDOMISED_SCENES)} in turn from seed "
+        scene_note = ("randomised world, scenes single/cluttered/stacked in turn from seed "
                       f"{RANDOMISED_BENCH_SEED + seed * 100}, every object in view a target"
                       + (" (not the distractors no category names)" if mode == "category" else ""))
     scene_note += {None: ", ground-truth mask", "click": ", point prompt inside the target",

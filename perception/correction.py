@@ -59,6 +59,7 @@ import numpy as np
 from perception.errors import PerceptionReason
 from perception.lift import LiftParams, across_narrow_side, box_outline
 from perception.metric import angle_difference
+from perception.pixels import holes
 from perception.postprocess import wrap_angle
 from perception.types import Grasp2D, TargetMask
 
@@ -144,12 +145,8 @@ def _chord(hull: np.ndarray, point: np.ndarray, direction: np.ndarray) -> tuple[
 def _specks_filled(window: np.ndarray, max_area: int) -> np.ndarray:
     """The mask ``window`` with its holes of fewer than ``max_area`` pixels filled: pixels a depth drop-out or
     the segmenter's trim took out of an object, not a ring's hole. A hole the window's edge cuts is kept."""
-    window = np.asarray(window, dtype=bool)
-    outside = np.pad(~window, 1, constant_values=True).astype(np.uint8)
-    _, labels, stats, _ = cv2.connectedComponentsWithStats(outside, connectivity=4)
-    speck = stats[:, cv2.CC_STAT_AREA] < max_area
-    speck[[0, labels[0, 0]]] = False
-    return window | speck[labels[1:-1, 1:-1]]
+    labels, area = holes(window)
+    return np.asarray(window, dtype=bool) | ((area > 0) & (area < max_area))[labels]
 
 
 def _container(grasp: Grasp2D, mask: np.ndarray, params: CorrectionParams) -> CorrectionResult:

@@ -44,7 +44,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mode", choices=("click", "category"), help="perception mode (default: both)")
     parser.add_argument("--frames", type=arguments.count, default=50, help="camera frames for perception (default: 50)")
     parser.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
-    parser.add_argument("--world", choices=("plain", "randomised"), default="plain",
+    from perception.bench import WORLDS
+
+    parser.add_argument("--world", choices=WORLDS, default="plain",
                         help="the perception frames' world: plain (the default scene) or randomised (seeded scenes "
                              "of every type with random looks, camera and depth faults; default: plain)")
     parser.add_argument("--weights", help="grasp network weights (default: the shipped ones)")

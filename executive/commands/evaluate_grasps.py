@@ -107,7 +107,7 @@ def evaluate(dataset, indices, network, margin_px: float, progress=None) -> dict
             counts["mask_failures"] += 1
             continue
         try:
-            raw = select_grasps(maps, target.mask if cornell else target, k=1)[0]
+            raw = select_grasps(maps, target, k=1)[0]
         except PerceptionError:
             counts["no_grasp_in_mask"] += 1
             continue

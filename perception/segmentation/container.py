@@ -15,6 +15,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from perception.pixels import holes
 from perception.segmentation.growth import object_at
 from perception.segmentation.inputs import SegmentationParams
 from perception.segmentation.parts import chroma_distance
@@ -48,10 +49,7 @@ def with_container(scene: Scene, region: Region, params: SegmentationParams) -> 
     rim_full[rim.rows, rim.cols] = rim.mask
     rim_full &= ~inside
     # enclosed: the region lies in a hole of the rim object's mask (closed over a pixel's gap: thin walls)
-    closed = cv2.morphologyEx(rim_full.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    outside = np.pad(closed == 0, 1, constant_values=True).astype(np.uint8)
-    _, pieces = cv2.connectedComponents(outside, connectivity=4)
-    hole = (pieces[1:-1, 1:-1] != pieces[0, 0]) & (closed == 0)
+    hole = holes(_closed(rim_full))[0] > 0
     enclosed = np.mean(hole[inside]) >= p.container_enclosed
     rises = np.median(scene.height[band & rim_full]) - np.median(scene.height[inside]) >= p.container_rise
     alike = chroma_distance(scene.parts, labels[inside], labels[rim_full]) <= p.container_chroma
@@ -98,14 +96,12 @@ def container_floor(scene: Scene, region: Region, params: SegmentationParams) ->
     if heights.size == 0:
         return inside
     top = float(np.percentile(heights, 95))
-    rim = (region.mask & (height >= top - params.container_rise)).astype(np.uint8)
-    closed = cv2.morphologyEx(rim, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
-    outside = np.pad(closed == 0, 1, constant_values=True).astype(np.uint8)
-    count, pieces = cv2.connectedComponents(outside, connectivity=4)
-    border = pieces[0, 0]
-    pieces = pieces[1:-1, 1:-1]
-    holes = (pieces != border) & (closed == 0)
-    area = np.bincount(pieces[holes], minlength=count)
-    in_mask = np.bincount(pieces[holes & region.mask], minlength=count)
+    pieces, area = holes(_closed(region.mask & (height >= top - params.container_rise)))
+    in_mask = np.bincount(pieces[(pieces > 0) & region.mask], minlength=len(area))
     filled = in_mask >= params.container_enclosed * np.maximum(area, 1)
-    return holes & region.mask & filled[pieces]
+    return (pieces > 0) & region.mask & filled[pieces]
+
+
+def _closed(mask: np.ndarray) -> np.ndarray:
+    """``mask`` closed over a pixel's gap, so that a thin wall's outline encloses what it holds."""
+    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)

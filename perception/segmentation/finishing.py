@@ -11,6 +11,7 @@ import cv2
 import numpy as np
 
 from hardware.types import RGBDFrame
+from perception.pixels import holes
 from perception.segmentation.container import container_insides
 from perception.segmentation.inputs import SegmentationParams
 from perception.segmentation.region import Region
@@ -20,24 +21,17 @@ from perception.segmentation.scene import Scene, denoised_depth, plane_coordinat
 def fill_holes(scene: Scene, region: Region, params: SegmentationParams) -> Region:
     """Fill holes that are sensor drop-outs, a few pixels of noise, or a container's inside seen from its rim;
     keep real ones (a tape's inside, what shows of the table between an object's parts)."""
-    outside = np.pad(~region.mask, 1, constant_values=True).astype(np.uint8)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(outside, connectivity=4)
-    if count <= 2:  # the region itself (label 0) and what surrounds it
-        return region
-    border = labels[0, 0]
-    labels = labels[1:-1, 1:-1]
-    holes = (labels > 0) & (labels != border)
-    if not np.any(holes):
+    labels, area = holes(region.mask)
+    hole = labels > 0
+    if not np.any(hole):
         return region
     no_depth = ~scene.valid[region.rows, region.cols]
-    area = stats[:, cv2.CC_STAT_AREA]
+    # Labels that are no hole have area 0: small, so filled, never open.
     small = area <= params.max_hole_area
-    all_missing = np.bincount(labels[no_depth], minlength=count) == area
+    all_missing = np.bincount(labels[no_depth], minlength=len(area)) == area
     fill = small | all_missing
-    open_holes = ~fill
-    open_holes[[0, border]] = False
-    fill |= container_insides(scene, region, labels, area, open_holes, params)
-    return Region(region.mask | (holes & fill[labels]), region.i0, region.j0)
+    fill |= container_insides(scene, region, labels, area, ~fill, params)
+    return Region(region.mask | (hole & fill[labels]), region.i0, region.j0)
 
 
 def mask_score(scene: Scene, region: Region) -> float:
