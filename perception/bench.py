@@ -219,7 +219,9 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     elif world == "plain":
         scene_note = "hardware.sim SimWorkcell default scene, target cycling over its objects"
     else:
-        scene_note = ("randomised world, scenes single/cluttered/stacked in turn from seed "
+        from hardware.sim import SCENE_NAMES  # there are scenes: the simulation imported
+
+        scene_note = (f"randomised world, scenes {'/'.join(SCENE_NAMES)} in turn from seed "
                       f"{RANDOMISED_BENCH_SEED + seed * 100}, every object in view a target"
                       + (" (not the distractors no category names)" if mode == "category" else ""))
     scene_note += {None: ", ground-truth mask", "click": ", point prompt inside the target",
