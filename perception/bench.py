@@ -181,7 +181,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
     from perception.preprocess import preprocess
     from perception.category import find_target
     from perception.segmentation import PointPrompt, segment, segment_objects
-    from perception.selection import select_grasps
+    from perception.selection import LONG_MASK_END_DISCOUNT, select_grasps
 
     if mode not in (None, *MODES):
         raise PerceptionError(PerceptionReason.BAD_PARAMETERS, f"bench mode {mode!r}: use click, category or None")
@@ -251,7 +251,7 @@ def run(frames: int = 50, weights: str | Path | None = None, fold: bool = True, 
         elif mode == "click":
             mask = segment(frame, PointPrompt(*click)).mask
             stamps["segmentation"] = time.perf_counter()
-        grasps = select_grasps(maps, mask, k=5)
+        grasps = select_grasps(maps, mask, k=5, end_discount=LONG_MASK_END_DISCOUNT)  # as SelectTarget
         stamps["selection"] = time.perf_counter()
         params = CorrectionParams(max_width_px=pixels_for_distance(frame, grasps[0].center, 0.12, mask))
         result = correct_grasp(grasps[0], mask, params)

@@ -20,7 +20,7 @@ from perception.preprocess import CropTransform
 from perception.category import CategoryTarget, find_target, mask_box
 from perception.detector import Detection
 from perception.segmentation import PointPrompt
-from perception.selection import select_grasps, tried_last
+from perception.selection import LONG_MASK_END_DISCOUNT, select_grasps, tried_last
 from perception.types import GraspMaps, TargetMask, TargetSighting
 
 TARGET_CROP_MARGIN_PX = 8  # the target's outline needs context around it for the network's maps
@@ -105,7 +105,8 @@ class SelectTarget(StageBehaviour):
             target = self._category_target(instruction, frame, last_seen, last_colour)
             mask, found = target.mask, target.detection
             detection = {"box": found.box, "category": found.category, "confidence": found.confidence, "found_by": target.found_by}
-        candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k), failed)
+        candidates = tried_last(select_grasps(self._maps_covering(frame, maps, mask), mask, k=k,
+                                             end_discount=LONG_MASK_END_DISCOUNT), failed)
         # The outline and the box go into the stage's end event, for the console's overlay.
         shown = {"outline": mask_outline(mask.mask), "detection": detection}
         sighting = TargetSighting(mask, colour_signature(frame, mask.mask)) if mask.mask.any() else TargetSighting()

@@ -13,7 +13,7 @@ from perception.grasp_net import GraspNetwork
 from perception.postprocess import (PostprocessParams, find_peaks, maps_to_camera, net_targets,
                                     postprocess_net_output, wrap_angle)
 from perception.preprocess import CropTransform, fill_depth_holes, preprocess
-from perception.selection import select_grasps
+from perception.selection import LONG_MASK_END_DISCOUNT, middle_weight, select_grasps
 from perception.types import GraspMaps, TargetMask
 
 torch.set_num_threads(1)
@@ -122,6 +122,36 @@ def test_selection_takes_the_best_grasps_inside_the_mask_only():
     assert [g.center for g in grasps] == [(80.0, 60.0), (100.0, 70.0)]  # (82, 61) is within 8 px of the best
     assert grasps[0].quality == pytest.approx(0.5) and grasps[0].angle == pytest.approx(0.3)
     assert len(select_grasps(_maps_with(q), mask, k=1)) == 1
+
+
+def test_end_discount_moves_a_long_masks_best_grasp_towards_its_middle_only():
+    q = np.zeros((120, 160), np.float32)
+    q[60, 24], q[60, 80] = 0.9, 0.7  # the network prefers the bar's end
+    bar = np.zeros_like(q, dtype=bool)
+    bar[55:66, 20:141] = True  # 121 x 11 px: elongation about 11
+    assert select_grasps(_maps_with(q), bar, k=1)[0].center == (24.0, 60.0)
+    best = select_grasps(_maps_with(q), bar, k=1, end_discount=LONG_MASK_END_DISCOUNT)[0]
+    assert best.center == (80.0, 60.0) and best.quality == pytest.approx(0.7)
+    square = np.zeros_like(bar)
+    square[30:91, 20:81] = True  # the same two peaks inside a compact mask: untouched
+    q[60, 80] = 0.0
+    q[40, 50] = 0.7
+    assert select_grasps(_maps_with(q), square, k=1, end_discount=LONG_MASK_END_DISCOUNT)[0].center == (24.0, 60.0)
+
+
+def test_middle_weight_falls_from_one_at_the_centroid_to_one_minus_the_discount_at_the_ends():
+    bar = np.zeros((40, 100), bool)
+    bar[18:23, 10:91] = True  # along u, centroid (50, 20), half length 40 px
+    vs, us = np.nonzero(bar)
+    weight = middle_weight(vs, us, (18, 23, 10, 91), 0.5)
+    assert weight.shape == (5, 81)
+    assert weight[2, 40] == pytest.approx(1.0)
+    assert weight[2, 0] == pytest.approx(0.5) and weight[2, 80] == pytest.approx(0.5)
+    assert weight[2, 20] == pytest.approx(1.0 - 0.5 * 0.25)
+    blob = np.zeros((40, 100), bool)
+    blob[10:30, 40:65] = True  # elongation 1.25
+    vs, us = np.nonzero(blob)
+    assert middle_weight(vs, us, (10, 30, 40, 65), 0.5) == 1.0
 
 
 def test_selection_errors_name_the_problem():
