@@ -18,7 +18,8 @@ SELECTION_MIN_DISTANCE_PX = 8
 TRIED_RADIUS_PX = 12.0
 TRIED_ANGLE_RAD = math.radians(20.0)
 # A mask this elongated (square root of its pixel covariance's eigenvalue ratio) is a long object: a horse, a
-# dinosaur, a tool. Plain bananas and crocodiles measure 2.8, bottles 2.0, compact shapes 1.0-1.6.
+# dinosaur, a tool. Whole plain bananas and crocodiles measure 2.8 (a crocodile's mask in 12 % of the plain scenes
+# reaches 3), bottles 2.0, compact shapes 1.0-1.6.
 LONG_MASK_ELONGATION = 3.0
 # How much a long mask's ends are discounted against its middle: a grasp far from the centre of mass of a long
 # object meets the torque that turns it in the fingers (household tools slipped at the head end, held at the
